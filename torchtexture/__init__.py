@@ -20,3 +20,7 @@ __all__ = [
     "write_bvh",
 ]
 __version__ = "0.1.0"
+
+from .style import StyleModel  # noqa: E402
+
+__all__.append("StyleModel")

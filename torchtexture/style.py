@@ -1,0 +1,294 @@
+"""``StyleModel``: the public entry point (``from torchtexture import StyleModel``).
+
+``fit`` analyses one or more takes of one skeleton — phases, frequency bands, the DOF table —
+and keeps them as kernel-density tables; there is no training. ``sample`` draws new takes
+with the paper's sequential conditional sampling. Parameters live in ``__init__`` as in
+scikit-learn; fitted state ends in ``_``.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .bands import DEFAULT_WAVELET, decompose, max_bands
+from .errors import ContactError, StyleModelError
+from .features import ROOT_DERIVED, FeatureSpec
+from .motion import Motion
+from .phase_model import PhaseModel
+from .phases import PHASE_NAMES, ContactParams, detect_contacts, label_segments
+from .sampler import SamplerTables, build_tables, conditioning_levels, sample_bands
+
+FORMAT = "torchtexture.StyleModel"
+FORMAT_VERSION = 1
+
+
+class StyleModel:
+    """Kernel-density model of a walk's texture (Pullen & Bregler 2002).
+
+    Args:
+        bands: number of additive frequency bands ``K``.
+        order: ``N``, past values each DOF is conditioned on (paper: 4).
+        sigma_scale: kernel width as a fraction of each feature's std (paper: 1/10).
+        fps: frame rate the takes are resampled to and samples come out at.
+        max_dims: at most this many dimensions per density (paper: 8); the parents a DOF is
+            conditioned on fill what ``1 + order`` leaves.
+        bandwidth: optional ``{dof name: σ}`` overriding the automatic kernel width of a DOF
+            (in its own units, all bands).
+        wavelet: PyWavelets wavelet of the band split.
+        feet: optional foot joint override, e.g. ``{'left': 'LeftFoot', 'right': 'RightFoot'}``.
+        drop_reference_frame: drop frame 0 of a take when it is a reference pose.
+    """
+
+    def __init__(self, bands: int = 4, order: int = 4, sigma_scale: float = 0.1,
+                 fps: float = 30.0, max_dims: int = 8, bandwidth: dict[str, float] | None = None,
+                 wavelet: str = DEFAULT_WAVELET, feet: dict | None = None,
+                 drop_reference_frame: bool = True) -> None:
+        self.bands = bands
+        self.order = order
+        self.sigma_scale = sigma_scale
+        self.fps = fps
+        self.max_dims = max_dims
+        self.bandwidth = dict(bandwidth or {})
+        self.wavelet = wavelet
+        self.feet = feet
+        self.drop_reference_frame = drop_reference_frame
+
+    # ------------------------------------------------------------------ params
+    def get_params(self) -> dict:
+        return {"bands": self.bands, "order": self.order, "sigma_scale": self.sigma_scale,
+                "fps": self.fps, "max_dims": self.max_dims, "bandwidth": dict(self.bandwidth),
+                "wavelet": self.wavelet, "feet": self.feet,
+                "drop_reference_frame": self.drop_reference_frame}
+
+    def _check_params(self) -> None:
+        if not isinstance(self.bands, int) or self.bands < 1:
+            raise StyleModelError(f"bands must be a whole number ≥ 1, got {self.bands!r}")
+        if not isinstance(self.order, int) or self.order < 1:
+            raise StyleModelError(f"order must be a whole number ≥ 1, got {self.order!r}")
+        if self.order + 1 > self.max_dims:
+            raise StyleModelError(f"order {self.order} needs {self.order + 1} dimensions per "
+                                  f"density but max_dims is {self.max_dims}: lower order or "
+                                  "raise max_dims")
+        if not self.sigma_scale > 0:
+            raise StyleModelError(f"sigma_scale must be positive, got {self.sigma_scale}")
+        if not self.fps > 0:
+            raise StyleModelError(f"fps must be positive, got {self.fps}")
+
+    @property
+    def is_fitted(self) -> bool:
+        return hasattr(self, "spec_")
+
+    def _require_fitted(self) -> None:
+        if not self.is_fitted:
+            raise StyleModelError("this StyleModel is not fitted: call fit(takes) or "
+                                  "StyleModel.load(path) first")
+
+    # --------------------------------------------------------------------- fit
+    def fit(self, takes: Motion | Sequence[Motion]) -> StyleModel:
+        """Analyse ``takes`` (one Motion or several of one skeleton). Returns ``self``."""
+        self._check_params()
+        takes = [takes] if isinstance(takes, Motion) else list(takes)
+        if not takes:
+            raise StyleModelError("fit needs at least one take")
+        first = takes[0]
+        for m in takes[1:]:
+            if not first.skeleton.same_layout(m.skeleton):
+                raise StyleModelError(
+                    f"take {m.name!r} has a different skeleton from {first.name!r} (joints, "
+                    "channels or offsets differ): fit one style per skeleton")
+        prepared = [self._prepare(m) for m in takes]
+        min_frames = self.order + 2
+        for m in prepared:
+            if m.num_frames < min_frames:
+                raise StyleModelError(
+                    f"take {m.name!r} has {m.num_frames} frames at {self.fps:g} fps; order "
+                    f"{self.order} needs at least {min_frames}: use a longer take or a lower "
+                    "order")
+            if self.bands > max_bands(m.num_frames, self.wavelet):
+                raise StyleModelError(
+                    f"take {m.name!r} has {m.num_frames} frames at {self.fps:g} fps, enough for "
+                    f"at most {max_bands(m.num_frames, self.wavelet)} bands; bands={self.bands} "
+                    "asks for more: lower bands")
+        labels = []
+        for m in prepared:
+            try:
+                c = detect_contacts(m, feet=self.feet, params=ContactParams())
+            except ContactError as e:
+                raise StyleModelError(f"cannot fit take {m.name!r}: {e}") from None
+            labels.append(merge_short_phases(c.labels, self.order + 1))
+        spec = FeatureSpec.from_motions(prepared)
+        unknown = set(self.bandwidth) - set(spec.dof_names)
+        if unknown:
+            raise StyleModelError(f"bandwidth names unknown DOFs {sorted(unknown)}; modelled "
+                                  f"DOFs: {', '.join(spec.dof_names)}")
+        tables = [spec.encode(m)[0] for m in prepared]
+        bands = [torch.as_tensor(decompose(t, self.bands, self.wavelet)) for t in tables]
+        self.spec_ = spec
+        self.take_names_ = [m.name for m in prepared]
+        self.scale_ = float(first.scale)
+        self.band_takes_ = bands
+        self.labels_ = [np.asarray(lab, dtype=np.int64) for lab in labels]
+        self._build()
+        return self
+
+    def _prepare(self, m: Motion) -> Motion:
+        if self.drop_reference_frame and has_reference_frame(m):
+            m = m.drop_first_frame()
+        return m.resample(self.fps) if abs(m.fps - self.fps) > 1e-9 else m
+
+    def _build(self) -> None:
+        """Derived state (phase model, conditioning, kernel tables) from the analysis."""
+        N = self.order
+        self.phase_model_ = PhaseModel.fit(self.labels_)
+        all_x = torch.cat([b[:, N:] for b in self.band_takes_], dim=1)  # (K, M, D)
+        sigma = (self.sigma_scale * all_x.std(dim=1)).clamp(min=1e-8)
+        for name, s in self.bandwidth.items():
+            sigma[:, self.spec_.column(name)] = float(s)
+        self.sigma_ = sigma
+        skel = self.spec_.skeleton
+        names = self.spec_.dof_names
+        root_rot = np.asarray([j == 0 and n not in ROOT_DERIVED
+                               for j, n in zip(self.spec_.dof_joints, names, strict=True)])
+        self.levels_ = conditioning_levels(self.spec_.dof_joints, root_rot, skel.parents,
+                                           all_x.sum(0).numpy(), self.max_dims - 1 - N)
+        self.tables_: SamplerTables = build_tables(
+            self.band_takes_, self.labels_, self.levels_, N, sigma,
+            self.phase_model_.labels)
+
+    # ------------------------------------------------------------------ sample
+    def sample_tables(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
+                      seed: int | torch.Generator = 0, progress: bool = False
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Sampled DOF tables and the phase timeline they were drawn in.
+
+        Returns:
+            bands ``(n, K, T, D)`` (sum over ``K`` = DOF table) and phases ``(n, T)``.
+        """
+        self._require_fitted()
+        T = self._frames(seconds, frames)
+        if not isinstance(n, int) or n < 1:
+            raise StyleModelError(f"n must be a whole number ≥ 1, got {n!r}")
+        gen = seed if isinstance(seed, torch.Generator) else torch.Generator().manual_seed(
+            int(seed))
+        phases = self.phase_model_.sample(n, T, gen)
+        bands = sample_bands(self.tables_, phases, gen, progress=progress)
+        return bands, phases
+
+    def sample(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
+               seed: int | torch.Generator = 0, progress: bool = False) -> list[Motion]:
+        """``n`` new takes of ``seconds`` (default 10) or ``frames`` frames each.
+
+        Same seed, same output, bit for bit; different seeds give different walks. Each take
+        starts at the origin heading along +Z.
+        """
+        bands, _ = self.sample_tables(n, seconds, frames, seed, progress)
+        tables = bands.sum(1).double()
+        base = seed if isinstance(seed, int) else "g"
+        return [self.spec_.decode(tables[i], self.fps, scale=self.scale_,
+                                  name=f"sample_{base}_{i:03d}") for i in range(n)]
+
+    def _frames(self, seconds: float | None, frames: int | None) -> int:
+        if seconds is not None and frames is not None:
+            raise StyleModelError("give seconds or frames, not both")
+        if frames is None:
+            secs = 10.0 if seconds is None else float(seconds)
+            if not secs > 0:
+                raise StyleModelError(f"seconds must be positive, got {seconds}")
+            frames = int(round(secs * self.fps))
+        if int(frames) < 1:
+            raise StyleModelError(f"frames must be at least 1, got {frames}")
+        return int(frames)
+
+    # ------------------------------------------------------------- save/load
+    def save(self, path: str | os.PathLike) -> Path:
+        """One file holding the analysis; loading it needs no source BVH."""
+        self._require_fitted()
+        state = {
+            "format": FORMAT, "version": FORMAT_VERSION, "params": self.get_params(),
+            "spec": self.spec_.to_dict(), "take_names": list(self.take_names_),
+            "scale": self.scale_, "bands": [b.clone() for b in self.band_takes_],
+            "labels": [torch.as_tensor(lab) for lab in self.labels_],
+        }
+        target = Path(path)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(f".{target.name}.tmp")
+        try:
+            torch.save(state, tmp)
+            os.replace(tmp, target)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        return target
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> StyleModel:
+        """A model saved with :meth:`save`. Raises ``StyleModelError`` for other files."""
+        p = Path(path)
+        if not p.is_file():
+            raise StyleModelError(f"{p}: no such style model file")
+        try:
+            state = torch.load(p, map_location="cpu", weights_only=True)
+        except Exception as e:  # torch raises many kinds for foreign or damaged files
+            raise StyleModelError(f"{p}: not a torchtexture style model (cannot be read: "
+                                  f"{type(e).__name__})") from None
+        if not isinstance(state, dict) or state.get("format") != FORMAT:
+            raise StyleModelError(f"{p}: not a torchtexture style model (no "
+                                  f"'{FORMAT}' header)")
+        if state.get("version") != FORMAT_VERSION:
+            raise StyleModelError(f"{p}: style model format version {state.get('version')} is "
+                                  f"not supported (this torchtexture reads {FORMAT_VERSION})")
+        try:
+            model = cls(**state["params"])
+            model.spec_ = FeatureSpec.from_dict(state["spec"])
+            model.take_names_ = list(state["take_names"])
+            model.scale_ = float(state["scale"])
+            model.band_takes_ = list(state["bands"])
+            model.labels_ = [lab.numpy() for lab in state["labels"]]
+            model._build()
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
+            raise StyleModelError(f"{p}: damaged style model ({type(e).__name__}: {e})") from None
+        return model
+
+    def __repr__(self) -> str:
+        p = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items()
+                      if k in ("bands", "order", "sigma_scale", "fps"))
+        if not self.is_fitted:
+            return f"StyleModel({p}, not fitted)"
+        frames = sum(b.shape[1] for b in self.band_takes_)
+        phases = ", ".join(PHASE_NAMES[lab] for lab in self.phase_model_.labels)
+        return (f"StyleModel({p}; fitted on {len(self.take_names_)} take(s) "
+                f"[{', '.join(self.take_names_)}], {frames} frames, {self.spec_.num_dofs} DOFs "
+                f"in {len(self.levels_)} levels, phases: {phases})")
+
+
+def merge_short_phases(labels: np.ndarray, min_frames: int) -> np.ndarray:
+    """Labels where every phase with fewer than ``min_frames`` frames in the whole take has
+    its runs merged into the preceding run (or the following one at the start)."""
+    lab = np.asarray(labels).copy()
+    while True:
+        counts = {int(v): int((lab == v).sum()) for v in np.unique(lab)}
+        rare = {v for v, c in counts.items() if c < min_frames}
+        if not rare or len(counts) == 1:
+            return lab
+        segs = label_segments(lab)
+        for k, (v, s, e) in enumerate(segs):
+            if v in rare:
+                nb = segs[k - 1][0] if k > 0 else (segs[k + 1][0] if k + 1 < len(segs) else v)
+                lab[s:e] = nb
+        # loop again: merging may leave new short phases only if every run was rare
+
+
+def has_reference_frame(m: Motion, factor: float = 10.0) -> bool:
+    """Whether frame 0 is a reference pose: it jumps ``factor`` × farther from frame 1 than
+    the typical frame-to-frame move."""
+    if m.num_frames < 3:
+        return False
+    p = m.positions()
+    p = p - p[:, :1]
+    step = np.linalg.norm(np.diff(p, axis=0), axis=-1).max(axis=1)  # (T-1,)
+    return bool(step[0] > factor * max(np.median(step[1:]), 1e-9))
