@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 from scipy import stats
@@ -74,4 +72,6 @@ def test_draw_categorical_frequencies():
     idx = draw_categorical(log_w, torch.Generator().manual_seed(1))
     freq = torch.bincount(idx, minlength=3).double() / len(idx)
     assert torch.allclose(freq, p, atol=0.015)
-    assert not torch.any(draw_categorical(torch.tensor([[-math.inf, 0.0]]).expand(100, 2)) == 0)
+    excluded = torch.tensor([[True, False, False]]).expand(5000, 3)
+    idx = draw_categorical(torch.zeros(5000, 3), torch.Generator().manual_seed(2), excluded)
+    assert not torch.any(idx == 0) and torch.any(idx == 1) and torch.any(idx == 2)

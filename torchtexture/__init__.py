@@ -8,12 +8,14 @@ from .bvh import read_bvh, write_bvh
 from .errors import BVHError, ContactError, StyleModelError, TorchTextureError
 from .motion import Motion
 from .skeleton import Skeleton
+from .style import StyleModel
 
 __all__ = [
     "BVHError",
     "ContactError",
     "Motion",
     "Skeleton",
+    "StyleModel",
     "StyleModelError",
     "TorchTextureError",
     "read_bvh",
@@ -21,6 +23,3 @@ __all__ = [
 ]
 __version__ = "0.1.0"
 
-from .style import StyleModel  # noqa: E402
-
-__all__.append("StyleModel")

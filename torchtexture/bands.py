@@ -2,9 +2,9 @@
 
 ``decompose(x, K)`` splits each column of a ``(T, D)`` signal into ``K`` bands, lowest first,
 that sum back to the signal to rounding error (the stationary-wavelet MRA is additive by
-construction). The stationary transform is circular, so the signal is first extended by mirror
-reflection at both ends and the result cropped: a take's first and last frames are not mixed
-with each other and the ends are not distorted.
+construction). The stationary transform is circular, so the signal is first extended by odd
+(point) reflection at both ends and the result cropped: a take's first and last frames are not
+mixed with each other, and value and slope continue through the ends so they are not distorted.
 """
 
 from __future__ import annotations
@@ -47,12 +47,17 @@ def decompose(x: np.ndarray, bands: int, wavelet: str = DEFAULT_WAVELET) -> np.n
             f"frames with wavelet {wavelet!r}; this signal has {T}: use at most "
             f"{max_bands(T, wavelet)} bands"
         )
+    if x.shape[1] == 0:
+        return np.zeros((bands, T, 0))
     level = bands - 1
     block = 2**level
     margin = min(T - 1, pywt.Wavelet(wavelet).dec_len * block)
     total = T + 2 * margin
     extra = (-total) % block
-    xp = np.pad(x, [(margin, margin + extra), (0, 0)], mode="symmetric")
+    # Odd reflection (2 x[0] - x[k]) continues value and slope through the ends, so a trend
+    # or a take that starts mid-swing gives no spurious detail there (even reflection would
+    # put a kink at each end).
+    xp = np.pad(x, [(margin, margin + extra), (0, 0)], mode="reflect", reflect_type="odd")
     parts = [pywt.mra(xp[:, d], wavelet, level=level, transform="swt") for d in range(x.shape[1])]
     # parts[d] = [approx, detail_level, ..., detail_1]: already lowest frequency first.
     stacked = np.stack([np.stack(p, axis=0) for p in parts], axis=-1)  # (K, Tp, D)

@@ -185,8 +185,9 @@ def detect_scale(skeleton_units: Skeleton) -> tuple[float, str]:
             lengths.append(sum(np.linalg.norm(skeleton_units.offsets[j]) for j in chain[1:]))
         size, typical = float(np.mean(lengths)), _TYPICAL_LEG_M
     except ValueError:
-        from .skeleton import forward_kinematics
         import torch
+
+        from .skeleton import forward_kinematics
 
         J = skeleton_units.num_joints
         rot = torch.eye(3, dtype=torch.float64).expand(J, 3, 3)
@@ -282,6 +283,10 @@ def write_bvh(motion: Motion, path: str | os.PathLike) -> Path:
     try:
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
+        # mkstemp makes the file private (0600); give it the mode a plain open() would
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
         os.replace(tmp, target)
     except BaseException:
         if os.path.exists(tmp):

@@ -22,37 +22,50 @@ from dataclasses import dataclass
 import torch
 
 
-def kernel_log_weights(query: torch.Tensor, data: torch.Tensor, data_sq: torch.Tensor
+def kernel_log_weights(query: torch.Tensor, data_t: torch.Tensor, bias: torch.Tensor
                        ) -> torch.Tensor:
-    """``-½‖q − y‖²`` up to a per-query constant, for scaled features.
+    """``-½‖q − y‖²`` up to a per-query constant, for bandwidth-scaled features.
+
+    One fused ``bias + query @ data_t`` (``torch.baddbmm``).
 
     Args:
         query: ``(G, B, F)`` query features divided by the bandwidth, zero where masked.
-        data: ``(G, M, F)`` data features divided by the bandwidth.
-        data_sq: ``(G, M)`` ``Σ_f mask_f · data_f²`` for the same feature mask as ``query``.
+        data_t: ``(G, F, M)`` data features divided by the bandwidth, transposed.
+        bias: ``(G, M)`` ``-½ Σ_f mask_f · data_f²`` for the same feature mask as ``query``.
 
     Returns:
         ``(G, B, M)`` log weights (the ``‖q‖²`` term, constant over ``M``, is left out).
     """
-    return torch.matmul(query, data.transpose(-1, -2)) - 0.5 * data_sq.unsqueeze(-2)
+    return torch.baddbmm(bias.unsqueeze(-2), query, data_t)
 
 
-def draw_categorical(log_w: torch.Tensor, generator: torch.Generator | None = None
-                     ) -> torch.Tensor:
-    """One index per row with probability ∝ ``exp(log_w)``.
+def draw_categorical(log_w: torch.Tensor, generator: torch.Generator | None = None,
+                     exclude: torch.Tensor | None = None) -> torch.Tensor:
+    """One index per row with probability ∝ ``exp(log_w)``, by inverse CDF.
 
     Args:
-        log_w: ``(..., M)``; ``-inf`` excludes a point. Every row needs one finite entry.
+        log_w: ``(..., M)`` finite log weights.
         generator: source of randomness.
+        exclude: optional ``(..., M)`` bool, points that must never be drawn (every row needs
+            one point that is not excluded).
 
     Returns:
         ``(...)`` int64 indices into ``M``.
+
+    Weights below ``e^-80`` of a row's largest are raised to ``e^-80``: in float32 they vanish
+    in the cumulative sum, so they are drawn only as rarely as before, and exp stays on its fast
+    path (``exp`` of very negative numbers gives slow denormals on CPUs).
     """
-    w = (log_w - log_w.amax(dim=-1, keepdim=True)).exp_()  # unnormalised: the CDF is scaled
+    if exclude is not None:
+        log_w = log_w.masked_fill(exclude, torch.finfo(log_w.dtype).min)
+    rel = log_w - log_w.amax(dim=-1, keepdim=True)
+    w = rel.clamp_(min=-80.0).exp_()  # unnormalised: the CDF is scaled instead
+    if exclude is not None:
+        w = w.masked_fill_(exclude, 0.0)
     cdf = torch.cumsum(w, dim=-1)
     u = torch.rand(*log_w.shape[:-1], 1, generator=generator, dtype=cdf.dtype,
                    device=cdf.device)
-    idx = torch.searchsorted(cdf, u * cdf[..., -1:]).squeeze(-1)
+    idx = torch.searchsorted(cdf, u * cdf[..., -1:], right=True).squeeze(-1)
     return idx.clamp_(max=log_w.shape[-1] - 1)
 
 
@@ -134,10 +147,11 @@ class GaussianKDE:
         m = cond_dims.to(self.data.dtype)
         y = self.data * inv.unsqueeze(1)
         q = cond * inv.unsqueeze(1) * m
-        log_w = kernel_log_weights(q, y, (y**2 * m).sum(-1)) + self._log_mask().unsqueeze(-2)
+        log_w = kernel_log_weights(q, y.transpose(1, 2), -0.5 * (y**2 * m).sum(-1))
+        exclude = None if self.valid is None else ~self.valid.unsqueeze(-2).expand_as(log_w)
         if point_mask is not None:
-            log_w = log_w.masked_fill(~point_mask, -math.inf)
-        idx = draw_categorical(log_w, generator)  # (G, B)
+            exclude = ~point_mask if exclude is None else exclude | ~point_mask
+        idx = draw_categorical(log_w, generator, exclude)  # (G, B)
         centres = torch.gather(self.data, 1, idx.unsqueeze(-1).expand(-1, -1, self.data.shape[-1]))
         noise = torch.randn(centres.shape, generator=generator, dtype=centres.dtype)
         drawn = centres + noise * self.bandwidth.unsqueeze(1)

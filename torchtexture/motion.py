@@ -97,13 +97,14 @@ class Motion:
     def resample(self, fps: float) -> Motion:
         """Resampled to ``fps``.
 
-        An integer ratio (120 → 30 Hz) keeps every k-th frame exactly; other ratios interpolate
-        the unwrapped channels linearly.
+        An integer ratio (120 → 30 Hz) keeps every k-th frame exactly; the ratio may be off by
+        1e-4 relative, as files store a rounded Frame Time (CMU: 0.0083333 s, 120.0005 Hz).
+        Other ratios interpolate the unwrapped channels linearly.
         """
         if fps <= 0:
             raise ValueError(f"fps must be positive, got {fps}")
         ratio = self.fps / fps
-        if abs(ratio - round(ratio)) < 1e-9 and round(ratio) >= 1:
+        if abs(ratio - round(ratio)) < 1e-4 * ratio and round(ratio) >= 1:
             return self.with_channels(self.channels[:: int(round(ratio))], fps=float(fps))
         src_t = np.arange(self.num_frames) / self.fps
         n_out = int(np.floor(src_t[-1] * fps + 1e-9)) + 1
@@ -126,6 +127,22 @@ class Motion:
                 raise ValueError(f"cannot concatenate {m.name!r} at {m.fps} fps with "
                                  f"{first.name!r} at {first.fps} fps: resample first")
         return first.with_channels(np.concatenate([m.channels for m in motions], axis=0))
+
+
+def has_reference_frame(motion: Motion, factor: float = 4.0) -> bool:
+    """Whether frame 0 is a reference pose (a T-pose or round-number angles) and not motion.
+
+    Frame 0 is a reference frame when the largest joint displacement from frame 0 to frame 1
+    exceeds ``factor`` times the 99th percentile of the same frame-to-frame displacement over
+    the rest of the take (CMU 35_*: about 0.7 m against 0.08 m; 131_*: 0.01 m against 0.08 m).
+    Takes shorter than 3 frames never have one.
+    """
+    if motion.num_frames < 3:
+        return False
+    pos = motion.positions()  # (T, J, 3)
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=-1).max(axis=-1)  # (T - 1,)
+    typical = float(np.percentile(step[1:], 99))
+    return bool(step[0] > factor * max(typical, 1e-9))
 
 
 def unwrap_rotations(skeleton: Skeleton, channels: np.ndarray) -> np.ndarray:

@@ -44,7 +44,9 @@ class ContactParams:
     min_contact: float = 0.05  # shorter contacts are dropped (s)
     min_gap: float = 0.04  # shorter gaps between contacts are filled (s)
     floor_percentile: float = 2.0  # floor level of a point = this percentile of its height
-    smooth: float = 0.025  # moving-average window on positions (s)
+    smooth: float = 0.04  # moving-average window on positions (s)
+    support_height: float = 0.08  # with no contact at all, a still point this low holds (m)
+    min_phase: float = 0.03  # shorter phase runs join the phase before them (s)
 
 
 @dataclass(frozen=True)
@@ -101,11 +103,13 @@ class Contacts:
 
 # --------------------------------------------------------------------------- feet
 def _side(name: str) -> str | None:
+    """'left'/'right' from a joint name: Left/Right anywhere, an L/R token (``foot_l``,
+    ``Foot.R``, ``Bip01 L Foot``) or an L/R prefix before a capital (``LFoot``, ``rAnkle``)."""
     low = name.lower()
-    if "left" in low or re.search(r"[_.\-]l$", low) or re.match(r"^l(?=[A-Z_.\-\d])", name):
-        return "left"
-    if "right" in low or re.search(r"[_.\-]r$", low) or re.match(r"^r(?=[A-Z_.\-\d])", name):
-        return "right"
+    for side, letter in (("left", "l"), ("right", "r")):
+        if side in low or re.search(rf"(?:^|[\s_.\-:|]){letter}(?:[\s_.\-:|]|$)", low) \
+                or re.match(rf"^[{letter}{letter.upper()}](?=[A-Z\d])", name):
+            return side
     return None
 
 
@@ -226,6 +230,19 @@ def point_contact(height: np.ndarray, speed: np.ndarray, floor: float, fps: floa
                       max(1, round(params.min_gap * fps)))
 
 
+def _add_support(heel: dict[str, np.ndarray], toe: dict[str, np.ndarray],
+                 support: list[tuple[dict[str, np.ndarray], str, np.ndarray]], fps: float,
+                 params: ContactParams) -> None:
+    """Where no point is in contact, points that are still and within ``support_height`` of
+    their floor hold the body up (a pose held a few cm above the walking floor level)."""
+    none = ~np.logical_or.reduce([heel[s] | toe[s] for s in ("left", "right")])
+    if not none.any():
+        return
+    for store, side, ok in support:
+        store[side] = clean_runs(store[side] | (none & ok), max(1, round(params.min_contact * fps)),
+                                 max(1, round(params.min_gap * fps)))
+
+
 def phase_labels(heel: Mapping[str, np.ndarray], toe: Mapping[str, np.ndarray]) -> np.ndarray:
     """Per-frame phase from heel/toe contacts of both feet (flat has priority over toe)."""
     rf, lf = heel["right"], heel["left"]
@@ -242,6 +259,18 @@ def phase_labels(heel: Mapping[str, np.ndarray], toe: Mapping[str, np.ndarray]) 
     for t in both_toe:
         lab[t] = lab[t - 1] if t > 0 and lab[t - 1] in (LEFT_TOE, RIGHT_TOE) else RIGHT_TOE
     return lab
+
+
+def merge_short_phases(labels: np.ndarray, min_len: int) -> np.ndarray:
+    """Labels ``(T,)`` with runs shorter than ``min_len`` frames given the label before them
+    (the first run, the label after it): a toe that lands one frame before its heel is not a
+    phase of its own."""
+    out = labels.copy()
+    segs = label_segments(out)
+    for k, (_, s, e) in enumerate(segs):
+        if e - s < min_len and len(segs) > 1:
+            out[s:e] = out[s - 1] if s > 0 else segs[k + 1][0]
+    return out
 
 
 def label_segments(labels: np.ndarray) -> list[tuple[int, int, int]]:
@@ -273,6 +302,7 @@ def detect_contacts(motion, feet: Mapping | None = None,
     heel: dict[str, np.ndarray] = {}
     toe: dict[str, np.ndarray] = {}
     floors = []
+    support: list[tuple[dict[str, np.ndarray], str, np.ndarray]] = []
     for side, f in fd.items():
         for joint, store in ((f.ankle, heel), (f.toe, toe)):
             h = pos[:, joint, UP]
@@ -280,7 +310,10 @@ def detect_contacts(motion, feet: Mapping | None = None,
             speed = np.linalg.norm(vel, axis=1)
             floor = float(np.percentile(h, params.floor_percentile))
             store[side] = point_contact(h, speed, floor, motion.fps, params)
+            support.append((store, side, (h < floor + params.support_height) &
+                            (speed < params.speed_on)))
         floors.append(float(np.percentile(pos[:, f.tip, UP], params.floor_percentile)))
+    _add_support(heel, toe, support, motion.fps, params)
     missing = [s for s in ("left", "right") if not (heel[s] | toe[s]).any()]
     if missing:
         desc = "; ".join(f"{s}: heel {skel.names[fd[s].ankle]!r}, toe {skel.names[fd[s].toe]!r}"
@@ -291,7 +324,7 @@ def detect_contacts(motion, feet: Mapping | None = None,
             "feet={'left': 'LeftFoot', 'right': 'RightFoot'}; if they are, the take may not "
             "contain a walk on a floor."
         )
-    labels = phase_labels(heel, toe)
+    labels = merge_short_phases(phase_labels(heel, toe), round(params.min_phase * motion.fps))
     steps = []
     for side, f in fd.items():
         for s, e in _runs(heel[side] | toe[side]):
@@ -312,16 +345,13 @@ def step_statistics(contacts: Contacts) -> dict[str, float]:
             d = b.position - a.position
             d[UP] = 0.0
             lengths.append(float(np.linalg.norm(d)))
-            durations.append((b.start - a.start) / contacts.fps)
-    if not lengths:
-        return {"steps": len(st), "step_length_mean": float("nan"), "step_length_std": float("nan"),
-                "step_time_mean": float("nan"), "step_time_std": float("nan"),
-                "cadence": float("nan")}
-    return {
-        "steps": len(st),
-        "step_length_mean": float(np.mean(lengths)),
-        "step_length_std": float(np.std(lengths)),
-        "step_time_mean": float(np.mean(durations)),
-        "step_time_std": float(np.std(durations)),
-        "cadence": 60.0 / float(np.mean(durations)),
-    }
+            if a.start > 0:  # a footfall already under way at frame 0 has no start time
+                durations.append((b.start - a.start) / contacts.fps)
+
+    def mean_std(v: list[float]) -> tuple[float, float]:
+        return (float(np.mean(v)), float(np.std(v))) if v else (float("nan"), float("nan"))
+
+    (lm, ls), (tm, ts) = mean_std(lengths), mean_std(durations)
+    return {"steps": len(st), "step_length_mean": lm, "step_length_std": ls,
+            "step_time_mean": tm, "step_time_std": ts,
+            "cadence": 60.0 / tm if tm > 0 else float("nan")}

@@ -18,7 +18,6 @@ At the first frame only data frames at the start of that phase are used and no p
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -88,21 +87,28 @@ def conditioning_levels(dof_joints: np.ndarray, root_rotation: np.ndarray, paren
 
 @dataclass(frozen=True)
 class LevelTables:
-    """Kernel tables of one level, split by phase (``Φ`` phases, ``G = K·S`` densities).
+    """Kernel tables of one level, one entry per phase (``G = K·S`` densities, ``M_p`` data
+    frames in phase ``p``).
 
     Attributes:
         level: which DOFs and parents.
-        scaled: ``(Φ, G, Mp, F)`` features / bandwidth: ``[target, past_1..N, parents]``.
-        sq: ``(Φ, N+1, G, Mp)`` ``Σ_f mask_f scaled_f²`` for ``n`` past values available.
-        target: ``(Φ, G, Mp)`` target values (kernel centres of the drawn DOF).
+        scaled_t: per phase ``(G, F, M_p)`` features / bandwidth, transposed for the matrix
+            product; features are ``[target, past_1..N, parents]``.
+        bias: per phase ``(N+1, G, M_p)``: ``-½ Σ_f mask_f scaled_f²`` for ``n`` past values.
+        target: per phase ``(G, M_p)`` target values (kernel centres of the drawn DOF).
+        start_scaled_t, start_bias, start_target: the same restricted to the frames that begin
+            a phase, with no past values (the start density of a take's first frame).
         target_bw: ``(G,)`` target bandwidth (kernel noise σ).
         inv_bw: ``(G, F)`` inverse bandwidth of each feature (0 = unused feature).
     """
 
     level: Level
-    scaled: torch.Tensor
-    sq: torch.Tensor
-    target: torch.Tensor
+    scaled_t: list[torch.Tensor]
+    bias: list[torch.Tensor]
+    target: list[torch.Tensor]
+    start_scaled_t: list[torch.Tensor]
+    start_bias: list[torch.Tensor]
+    start_target: list[torch.Tensor]
     target_bw: torch.Tensor
     inv_bw: torch.Tensor
 
@@ -114,18 +120,16 @@ class SamplerTables:
     Attributes:
         levels: per-level kernel tables.
         phase_labels: ``(Φ,)`` label of each phase slot.
-        pad: ``(Φ, Mp)`` log-mask, ``-inf`` on padding points.
-        start: ``(Φ, Mp)`` log-mask for the first frame (phase-start points only).
         bands, order, num_dofs: sizes.
+        dtype: dtype of the sampling.
     """
 
     levels: list[LevelTables]
     phase_labels: torch.Tensor
-    pad: torch.Tensor
-    start: torch.Tensor
     bands: int
     order: int
     num_dofs: int
+    dtype: torch.dtype
 
 
 def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.ndarray],
@@ -158,14 +162,9 @@ def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.nd
     phase = torch.cat(labs)
     is_start = torch.cat(first)
     groups = [torch.nonzero(phase == p).flatten() for p in phase_labels]
-    Mp = max(len(g) for g in groups)
-    Phi = len(groups)
-    pad = torch.full((Phi, Mp), -math.inf, dtype=dtype)
-    start = torch.full((Phi, Mp), -math.inf, dtype=dtype)
-    for i, g in enumerate(groups):
-        pad[i, : len(g)] = 0.0
-        s = is_start[g] if bool(is_start[g].any()) else torch.ones(len(g), dtype=torch.bool)
-        start[i, : len(g)] = torch.where(s, 0.0, -math.inf)
+    if any(len(g) == 0 for g in groups):
+        missing = [int(p) for p, g in zip(phase_labels, groups, strict=True) if len(g) == 0]
+        raise ValueError(f"phases {missing} have no frames after the first {N} of a take")
     tables = []
     for lv in levels:
         dofs, par = lv.dofs, lv.parents
@@ -184,17 +183,20 @@ def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.nd
         inv[..., 0] = 0.0  # the target is never a conditioning feature
         F = inv.shape[-1]
         G = K * S
-        scaled = torch.zeros(Phi, G, Mp, F, dtype=torch.float64)
-        target = torch.zeros(Phi, G, Mp, dtype=torch.float64)
-        for i, g in enumerate(groups):
-            f = feats[:, :, g].reshape(G, len(g), F)
-            scaled[i, :, : len(g)] = f * inv.reshape(G, 1, F)
-            target[i, :, : len(g)] = f[..., 0]
         masks = past_masks(N, F)
-        sq = torch.stack([(scaled**2 * m).sum(-1) for m in masks], dim=1)
-        tables.append(LevelTables(lv, scaled.to(dtype), sq.to(dtype), target.to(dtype),
-                                  bw_t.reshape(G).to(dtype), inv.reshape(G, F).to(dtype)))
-    return SamplerTables(tables, torch.as_tensor(list(phase_labels)), pad, start, K, N, D)
+        cols: list[list[torch.Tensor]] = [[], [], [], [], [], []]
+        for g in groups:
+            f = feats[:, :, g].reshape(G, len(g), F)
+            sc = f * inv.reshape(G, 1, F)
+            b = torch.stack([-0.5 * (sc**2 * m).sum(-1) for m in masks])  # (N+1, G, M_p)
+            s0 = is_start[g] if bool(is_start[g].any()) else torch.ones(len(g), dtype=torch.bool)
+            sc_t = sc.transpose(1, 2)
+            for out, x in zip(cols, (sc_t, b, f[..., 0], sc_t[..., s0], b[0][..., s0],
+                                     f[..., 0][..., s0]), strict=True):
+                out.append(x.contiguous().to(dtype))
+        tables.append(LevelTables(lv, *cols, bw_t.reshape(G).to(dtype),
+                                  inv.reshape(G, F).to(dtype)))
+    return SamplerTables(tables, torch.as_tensor(list(phase_labels)), K, N, D, dtype)
 
 
 def past_masks(order: int, num_features: int) -> list[torch.Tensor]:
@@ -224,7 +226,7 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.G
     """
     B, T = phases.shape
     K, N, D = tables.bands, tables.order, tables.num_dofs
-    dtype = tables.pad.dtype
+    dtype = tables.dtype
     slot = {int(lab): i for i, lab in enumerate(tables.phase_labels)}
     try:
         ph = torch.as_tensor([[slot[int(p)] for p in row] for row in phases.tolist()])
@@ -248,10 +250,13 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.G
             q = torch.cat([torch.zeros(B, K, S, 1, dtype=dtype), pv, parv], dim=-1)
             q = (q.reshape(B, G, -1) * lt.inv_bw * masks[n_av]).transpose(0, 1)  # (G, B, F)
             for p, bsel in groups:
-                log_w = kernel_log_weights(q[:, bsel], lt.scaled[p], lt.sq[p, n_av])
-                log_w = log_w + (tables.start[p] if t == 0 else tables.pad[p])
+                if t == 0:
+                    data, bias, target = lt.start_scaled_t[p], lt.start_bias[p], lt.start_target[p]
+                else:
+                    data, bias, target = lt.scaled_t[p], lt.bias[p][n_av], lt.target[p]
+                log_w = kernel_log_weights(q[:, bsel], data, bias)
                 idx = draw_categorical(log_w, generator)  # (G, b)
-                centre = torch.gather(lt.target[p], 1, idx)
+                centre = torch.gather(target, 1, idx)
                 noise = torch.randn(centre.shape, generator=generator, dtype=dtype)
                 val = (centre + noise * lt.target_bw[:, None]).T.reshape(-1, K, S)
                 cur[bsel.unsqueeze(-1).unsqueeze(-1), torch.arange(K).view(1, K, 1),

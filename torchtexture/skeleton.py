@@ -88,7 +88,8 @@ class Skeleton:
         try:
             return self.names.index(name)
         except ValueError:
-            raise KeyError(f"no joint named {name!r}; joints are: {', '.join(self.names)}") from None
+            raise KeyError(f"no joint named {name!r}; joints are: "
+                           f"{', '.join(self.names)}") from None
 
     def children(self, j: int) -> list[int]:
         return [k for k, p in enumerate(self.parents) if p == j]
@@ -267,7 +268,8 @@ def euler_to_matrix(angles_deg: torch.Tensor, order: str) -> torch.Tensor:
     """
     n = len(order)
     axes = torch.tensor([AXES.index(a) for a in order] + [0] * (3 - n), device=angles_deg.device)
-    pad = torch.zeros(*angles_deg.shape[:-1], 3 - n, dtype=angles_deg.dtype, device=angles_deg.device)
+    pad = torch.zeros(*angles_deg.shape[:-1], 3 - n, dtype=angles_deg.dtype,
+                      device=angles_deg.device)
     return axis_angle_product(torch.deg2rad(torch.cat([angles_deg, pad], dim=-1)), axes)
 
 

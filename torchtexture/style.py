@@ -18,7 +18,7 @@ import torch
 from .bands import DEFAULT_WAVELET, decompose, max_bands
 from .errors import ContactError, StyleModelError
 from .features import ROOT_DERIVED, FeatureSpec
-from .motion import Motion
+from .motion import Motion, has_reference_frame
 from .phase_model import PhaseModel
 from .phases import PHASE_NAMES, ContactParams, detect_contacts, label_segments
 from .sampler import SamplerTables, build_tables, conditioning_levels, sample_bands
@@ -101,7 +101,7 @@ class StyleModel:
                 raise StyleModelError(
                     f"take {m.name!r} has a different skeleton from {first.name!r} (joints, "
                     "channels or offsets differ): fit one style per skeleton")
-        prepared = [self._prepare(m) for m in takes]
+        prepared = [self.prepare(m) for m in takes]
         min_frames = self.order + 2
         for m in prepared:
             if m.num_frames < min_frames:
@@ -136,7 +136,8 @@ class StyleModel:
         self._build()
         return self
 
-    def _prepare(self, m: Motion) -> Motion:
+    def prepare(self, m: Motion) -> Motion:
+        """The take as the model sees it: reference frame dropped, resampled to ``fps``."""
         if self.drop_reference_frame and has_reference_frame(m):
             m = m.drop_first_frame()
         return m.resample(self.fps) if abs(m.fps - self.fps) > 1e-9 else m
@@ -187,10 +188,14 @@ class StyleModel:
         starts at the origin heading along +Z.
         """
         bands, _ = self.sample_tables(n, seconds, frames, seed, progress)
-        tables = bands.sum(1).double()
-        base = seed if isinstance(seed, int) else "g"
+        return self.to_motions(bands, prefix=f"sample_{seed if isinstance(seed, int) else 'g'}")
+
+    def to_motions(self, bands: torch.Tensor, prefix: str = "sample") -> list[Motion]:
+        """Motions from sampled bands ``(n, K, T, D)`` (or tables ``(n, T, D)``)."""
+        self._require_fitted()
+        tables = (bands.sum(1) if bands.ndim == 4 else bands).double()
         return [self.spec_.decode(tables[i], self.fps, scale=self.scale_,
-                                  name=f"sample_{base}_{i:03d}") for i in range(n)]
+                                  name=f"{prefix}_{i:03d}") for i in range(tables.shape[0])]
 
     def _frames(self, seconds: float | None, frames: int | None) -> int:
         if seconds is not None and frames is not None:
@@ -281,14 +286,3 @@ def merge_short_phases(labels: np.ndarray, min_frames: int) -> np.ndarray:
                 nb = segs[k - 1][0] if k > 0 else (segs[k + 1][0] if k + 1 < len(segs) else v)
                 lab[s:e] = nb
         # loop again: merging may leave new short phases only if every run was rare
-
-
-def has_reference_frame(m: Motion, factor: float = 10.0) -> bool:
-    """Whether frame 0 is a reference pose: it jumps ``factor`` × farther from frame 1 than
-    the typical frame-to-frame move."""
-    if m.num_frames < 3:
-        return False
-    p = m.positions()
-    p = p - p[:, :1]
-    step = np.linalg.norm(np.diff(p, axis=0), axis=-1).max(axis=1)  # (T-1,)
-    return bool(step[0] > factor * max(np.median(step[1:]), 1e-9))

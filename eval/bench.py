@@ -1,0 +1,127 @@
+"""Sampling benchmark: prints wall time, output frames per second and peak memory.
+
+    python eval/bench.py [--style 35] [--crowd 100] [--seconds 10]
+
+Measures, in one run on this machine's CPU threads:
+  * one character × 10 s at 30 fps with the batched sampler;
+  * a crowd of 100 characters × 10 s;
+  * the straightforward loop — one character, one DOF, one band at a time, the same kernel
+    tables and the same exact draws — and the batched sampler's speed-up over it.
+Targets (issue): one 10-s walk under 1 s; 100 × 10 s under 10 s; memory under 2 GB.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import resource
+import sys
+import time
+
+import numpy as np
+import torch
+
+from torchtexture import StyleModel, read_bvh
+from torchtexture.data import cmu_take
+from torchtexture.sampler import SamplerTables, past_masks
+
+TAKES = {"35": ("35_01", "35_02"), "131": ("131_01", "131_02")}
+
+
+def peak_rss_mb() -> float:
+    kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return kb / 1024 if sys.platform != "darwin" else kb / 2**20
+
+
+def sample_loop(tables: SamplerTables, phases: np.ndarray, seed: int = 0) -> np.ndarray:
+    """The same sampling, one character, one DOF and one band at a time (the reference).
+
+    Args:
+        phases: ``(T,)`` phase labels of one character.
+
+    Returns:
+        ``(K, T, D)`` band values.
+    """
+    rng = np.random.default_rng(seed)
+    K, N, D = tables.bands, tables.order, tables.num_dofs
+    T = len(phases)
+    slot = {int(lab): i for i, lab in enumerate(tables.phase_labels)}
+    hist = np.zeros((K, T, D))
+    def np_(xs):
+        return [x.double().numpy() for x in xs]
+
+    levels = [(lt.level.dofs.numpy(), lt.level.parents.numpy(),
+               (np_(lt.start_scaled_t), np_(lt.start_bias), np_(lt.start_target)),
+               (np_(lt.scaled_t), np_(lt.bias), np_(lt.target)),
+               lt.target_bw.double().numpy(), lt.inv_bw.double().numpy()) for lt in tables.levels]
+    masks = [m.numpy() for m in past_masks(N, levels[0][5].shape[-1])]
+    for t in range(T):
+        p = slot[int(phases[t])]
+        n_av = min(t, N)
+        for dofs, par, first, rest, tbw, inv in levels:
+            data, bias, target = first if t == 0 else rest
+            S = len(dofs)
+            for s, d in enumerate(dofs):
+                for k in range(K):
+                    g = k * S + s
+                    q = np.zeros(inv.shape[-1])
+                    for n in range(n_av):
+                        q[1 + n] = hist[k, t - 1 - n, d]
+                    for i, pd in enumerate(par[s]):
+                        if pd >= 0:
+                            q[1 + N + i] = hist[k, t, pd]
+                    q *= inv[g] * masks[n_av]
+                    log_w = q @ data[p][g] + (bias[p][g] if t == 0 else bias[p][n_av, g])
+                    w = np.exp(log_w - log_w.max())
+                    i = min(int(np.searchsorted(np.cumsum(w), rng.random() * w.sum())),
+                            len(w) - 1)
+                    hist[k, t, d] = target[p][g, i] + tbw[g] * rng.standard_normal()
+    return hist
+
+
+def timed(fn):
+    t0 = time.perf_counter()
+    out = fn()
+    return out, time.perf_counter() - t0
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--style", choices=sorted(TAKES), default="35")
+    p.add_argument("--crowd", type=int, default=100)
+    p.add_argument("--seconds", type=float, default=10.0)
+    p.add_argument("--skip-loop", action="store_true", help="skip the slow reference loop")
+    args = p.parse_args(argv)
+    takes = [read_bvh(cmu_take(n)) for n in TAKES[args.style]]
+    model, fit_s = timed(lambda: StyleModel().fit(takes))
+    frames = int(round(args.seconds * model.fps))
+    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; model: {model}")
+    print(f"fit: {fit_s:.2f} s\n")
+    model.sample_tables(1, frames=10, seed=0)  # warm-up (allocator, kernels)
+    rows = []
+    (_, _), one_s = timed(lambda: model.sample_tables(1, frames=frames, seed=0))
+    rows.append(("batched, 1 character", 1, one_s, peak_rss_mb()))
+    (_, _), crowd_s = timed(lambda: model.sample_tables(args.crowd, frames=frames, seed=0))
+    rows.append((f"batched, {args.crowd} characters", args.crowd, crowd_s, peak_rss_mb()))
+    loop_s = math.nan
+    if not args.skip_loop:
+        phases = model.phase_model_.sample(1, frames, torch.Generator().manual_seed(0))[0]
+        (_, loop_s) = timed(lambda: sample_loop(model.tables_, phases.numpy()))
+        rows.append(("loop (1 character, 1 DOF, 1 band at a time)", 1, loop_s, peak_rss_mb()))
+    print(f"| sampler | characters × {args.seconds:g} s | wall time (s) | output frames/s |"
+          " peak RSS (MB) |")
+    print("|---|---:|---:|---:|---:|")
+    for name, n, secs, mem in rows:
+        print(f"| {name} | {n} | {secs:.3f} | {n * frames / secs:,.0f} | {mem:,.0f} |")
+    if not args.skip_loop:
+        print(f"\nspeed-up of the batched sampler over the loop: {loop_s / one_s:.1f}× for one "
+              f"character, {loop_s * args.crowd / crowd_s:.0f}× per character in the crowd")
+    ok1, ok2 = one_s < 1.0, crowd_s < 10.0
+    print(f"targets: 1 × {args.seconds:g} s under 1 s: {'yes' if ok1 else 'NO'}; "
+          f"{args.crowd} × {args.seconds:g} s under 10 s: {'yes' if ok2 else 'NO'}; "
+          f"peak memory under 2 GB: {'yes' if peak_rss_mb() < 2048 else 'NO'}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

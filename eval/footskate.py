@@ -1,0 +1,32 @@
+"""Foot-skate report: replay takes in a MuJoCo humanoid, print one table, write JSON and plots.
+
+    python eval/footskate.py ../shared/data/cmu/*.bvh
+    python eval/footskate.py --model style.pt -n 8 [FILE.bvh ...]
+
+Rows: each BVH take, then (with --model) the mean of raw samples. Columns: GMD skate ratio,
+PhysDiff Penetrate / Float / Skate / Phys-Err (mm), max penetration and replay frames/s.
+Same as ``torchtexture check``; the logic lives in :mod:`torchtexture.physics`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from torchtexture.errors import TorchTextureError
+from torchtexture.physics import add_check_arguments, run_check
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    add_check_arguments(p)
+    args = p.parse_args(argv)
+    try:
+        return run_check(args)
+    except (TorchTextureError, FileNotFoundError, ValueError) as e:
+        print(f"footskate: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

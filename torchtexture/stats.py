@@ -1,0 +1,68 @@
+"""Style and variation statistics of takes: pure functions on arrays.
+
+Used by ``eval/style_report.py`` to put real takes and samples side by side.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from .kde import GaussianKDE
+from .phases import Foot
+from .skeleton import Skeleton
+
+
+def leg_joints(skel: Skeleton, foot: Foot) -> tuple[int, int]:
+    """``(hip, knee)`` joint indices above a foot: the knee is the ankle's parent, the hip the
+    knee's parent (names are never assumed)."""
+    knee = skel.parents[foot.ankle]
+    return skel.parents[knee], knee
+
+
+def main_rotation_column(channels: np.ndarray, skel: Skeleton, joint: int) -> int:
+    """Channel index of ``joint``'s rotation channel with the largest variance (for a hip or
+    knee, its flexion) in ``channels`` ``(T, C)``."""
+    cols = [i for i, c in enumerate(skel.channels) if c.joint == joint and c.kind == "rotation"]
+    if not cols:
+        raise ValueError(f"joint {skel.names[joint]!r} has no rotation channel")
+    return cols[int(np.argmax(channels[:, cols].var(axis=0)))]
+
+
+def windows(table: np.ndarray, length: int, stride: int = 1) -> np.ndarray:
+    """Sliding windows of a ``(T, D)`` table flattened to ``(W, length·D)``."""
+    T = table.shape[0]
+    if T < length:
+        return np.zeros((0, length * table.shape[1]))
+    idx = np.arange(0, T - length + 1, stride)[:, None] + np.arange(length)[None]
+    return table[idx].reshape(len(idx), -1)
+
+
+def nearest_window_distance(query: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """For each query window ``(Wq, F)``, RMS distance to the nearest reference window
+    ``(Wr, F)``; returns ``(Wq,)``."""
+    q = torch.as_tensor(query, dtype=torch.float64)
+    r = torch.as_tensor(reference, dtype=torch.float64)
+    d = torch.cdist(q, r).min(dim=1).values / np.sqrt(query.shape[1])
+    return d.numpy()
+
+
+def kde_log_density(points: np.ndarray, data: np.ndarray, bandwidth_factor: float | None = None
+                    ) -> np.ndarray:
+    """Log density of ``points`` ``(P, F)`` under a Gaussian KDE of ``data`` ``(M, F)``.
+
+    The bandwidth is Scott's rule (``M^(-1/(F+4))`` × std) unless a factor is given.
+    """
+    M, F = data.shape
+    factor = M ** (-1.0 / (F + 4)) if bandwidth_factor is None else bandwidth_factor
+    kde = GaussianKDE.from_data(torch.as_tensor(data)[None], sigma_scale=factor)
+    return kde.log_prob(torch.as_tensor(points, dtype=torch.float64)[None])[0].numpy()
+
+
+def band_energy_table(bands: Sequence[np.ndarray]) -> np.ndarray:
+    """Mean energy per band, ``[(K, T_i, D), ...] -> (K, D)``: mean squared deviation from
+    each take's band mean, averaged over takes weighted by length."""
+    num = sum(((b - b.mean(axis=1, keepdims=True)) ** 2).sum(axis=1) for b in bands)
+    return num / sum(b.shape[1] for b in bands)
