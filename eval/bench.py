@@ -23,7 +23,8 @@ import torch
 
 from torchtexture import StyleModel, read_bvh
 from torchtexture.data import cmu_take
-from torchtexture.sampler import SamplerTables, past_masks
+from torchtexture.phases import phase_progress
+from torchtexture.sampler import SamplerTables
 
 TAKES = {"35": ("35_01", "35_02"), "131": ("131_01", "131_02")}
 
@@ -43,39 +44,46 @@ def sample_loop(tables: SamplerTables, phases: np.ndarray, seed: int = 0) -> np.
         ``(K, T, D)`` band values.
     """
     rng = np.random.default_rng(seed)
-    K, N, D = tables.bands, tables.order, tables.num_dofs
+    K, N = tables.bands, tables.order
     T = len(phases)
     slot = {int(lab): i for i, lab in enumerate(tables.phase_labels)}
-    hist = np.zeros((K, T, D))
+    prog = phase_progress(phases)
+    hist = np.zeros((K, T, tables.num_dofs))
+
     def np_(xs):
         return [x.double().numpy() for x in xs]
 
-    levels = [(lt.level.dofs.numpy(), lt.level.parents.numpy(),
-               (np_(lt.start_scaled_t), np_(lt.start_bias), np_(lt.start_target)),
-               (np_(lt.scaled_t), np_(lt.bias), np_(lt.target)),
-               lt.target_bw.double().numpy(), lt.inv_bw.double().numpy()) for lt in tables.levels]
-    masks = [m.numpy() for m in past_masks(N, levels[0][5].shape[-1])]
+    levels = [(lt.level.dofs.numpy(), lt.level.parents.numpy(), lt.whiten_t.double().numpy(),
+               lt.beta.double().numpy(), lt.sd.double().numpy(),
+               (np_(lt.start_data_w), np_(lt.start_bias), np_(lt.start_offset)),
+               (np_(lt.data_w), np_(lt.bias), np_(lt.offset))) for lt in tables.levels]
     for t in range(T):
         p = slot[int(phases[t])]
         n_av = min(t, N)
-        for dofs, par, first, rest, tbw, inv in levels:
-            data, bias, target = first if t == 0 else rest
+        for dofs, par, whiten_t, beta, sd, first, rest in levels:
             S = len(dofs)
             for s, d in enumerate(dofs):
                 for k in range(K):
                     g = k * S + s
-                    q = np.zeros(inv.shape[-1])
+                    c = np.zeros(whiten_t.shape[-1])
                     for n in range(n_av):
-                        q[1 + n] = hist[k, t - 1 - n, d]
+                        c[n] = hist[k, t - 1 - n, d]
                     for i, pd in enumerate(par[s]):
                         if pd >= 0:
-                            q[1 + N + i] = hist[k, t, pd]
-                    q *= inv[g] * masks[n_av]
-                    log_w = q @ data[p][g] + (bias[p][g] if t == 0 else bias[p][n_av, g])
-                    w = np.exp(log_w - log_w.max())
-                    i = min(int(np.searchsorted(np.cumsum(w), rng.random() * w.sum())),
-                            len(w) - 1)
-                    hist[k, t, d] = target[p][g, i] + tbw[g] * rng.standard_normal()
+                            c[N + i] = hist[k, t, pd]
+                    if tables.progress:
+                        c[-1] = prog[t]
+                    c_w = c @ whiten_t[n_av, g]
+                    if t == 0:
+                        data, bias, offset = (x[p][g] for x in first)
+                    else:
+                        data, bias, offset = (x[p][n_av, g] for x in rest)
+                    log_w = c_w @ data + bias
+                    w = np.exp(np.maximum(log_w - log_w.max(), -80.0))
+                    i = min(int(np.searchsorted(np.cumsum(w), rng.random() * w.sum(),
+                                                side="right")), len(w) - 1)
+                    hist[k, t, d] = (offset[i] + c @ beta[n_av, g]
+                                     + sd[n_av, g] * rng.standard_normal())
     return hist
 
 

@@ -113,10 +113,13 @@ def report_style(name: str, takes: tuple[str, ...], n: int, seconds: float, seed
         "median_abs_mean_diff_over_std": float(np.median(np.abs(mu_s - mu_r)[safe] / sd_r[safe])),
         "median_std_ratio": float(np.median(sd_s[safe] / sd_r[safe])),
     }
-    band_rows = [{"band": k, "real_energy": float(e_real[k, angle].sum()),
-                  "sample_energy": float(e_samp[k, angle].sum()),
-                  "ratio": float(e_samp[k, angle].sum() / e_real[k, angle].sum())}
-                 for k in range(K)]
+    band_rows = []
+    for k in range(K):
+        live = angle & (e_real[k] > 1e-9)
+        band_rows.append({"band": k, "real_energy": float(e_real[k, angle].sum()),
+                          "sample_energy": float(e_samp[k, angle].sum()),
+                          "ratio": float(e_samp[k, angle].sum() / e_real[k, angle].sum()),
+                          "median_dof_ratio": float(np.median(e_samp[k, live] / e_real[k, live]))})
 
     # 2. Figure 4 relation, leave-one-take-out
     hk_real = [hip_knee(m) for m in real]
@@ -170,11 +173,12 @@ def print_report(results: list[dict]) -> None:
         print(f"\nAll DOFs: median |mean difference| / real std = "
               f"{s['median_abs_mean_diff_over_std']:.3f}; median std ratio (sample/real) = "
               f"{s['median_std_ratio']:.3f}\n")
-        print("| band (0 = lowest) | real energy (deg²) | sample energy (deg²) | ratio |")
-        print("|---|---:|---:|---:|")
+        print("| band (0 = lowest) | real energy (deg², sum over angles) | sample energy | ratio |"
+              " median ratio per angle |")
+        print("|---|---:|---:|---:|---:|")
         for b in r["bands"]:
             print(f"| {b['band']} | {b['real_energy']:.3f} | {b['sample_energy']:.3f} | "
-                  f"{b['ratio']:.2f} |")
+                  f"{b['ratio']:.2f} | {b['median_dof_ratio']:.2f} |")
         f = r["figure4"]
         print(f"\nFigure 4 (left hip vs knee), mean log-density under a KDE of the other real "
               f"take(s): held-out real {f['heldout_real_logp']:.3f}, samples "

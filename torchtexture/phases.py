@@ -273,6 +273,15 @@ def merge_short_phases(labels: np.ndarray, min_len: int) -> np.ndarray:
     return out
 
 
+def phase_progress(labels: np.ndarray) -> np.ndarray:
+    """How far each frame is through its phase run, ``(T,) -> (T,)`` in ``(0, 1)``: frame
+    ``t`` of a run ``[s, e)`` gets ``(t - s + 0.5) / (e - s)``."""
+    out = np.zeros(len(labels))
+    for _, s, e in label_segments(np.asarray(labels)):
+        out[s:e] = (np.arange(s, e) - s + 0.5) / (e - s)
+    return out
+
+
 def label_segments(labels: np.ndarray) -> list[tuple[int, int, int]]:
     """Runs of equal labels as ``(label, start, end)``, ``end`` exclusive."""
     if len(labels) == 0:

@@ -26,6 +26,7 @@ import torch
 from tqdm.auto import tqdm
 
 from .kde import draw_categorical, kernel_log_weights
+from .phases import phase_progress
 
 
 @dataclass(frozen=True)
@@ -87,30 +88,36 @@ def conditioning_levels(dof_joints: np.ndarray, root_rotation: np.ndarray, paren
 
 @dataclass(frozen=True)
 class LevelTables:
-    """Kernel tables of one level, one entry per phase (``G = K·S`` densities, ``M_p`` data
-    frames in phase ``p``).
+    """Kernel tables of one level (``G = K·S`` densities over ``F`` conditioning features,
+    ``M_p`` data frames in phase ``p``), for each count ``n = 0..N`` of past values available.
+
+    The conditioning features of a DOF are ``[past_1..N, parents, (progress)]``. Kernels have
+    bandwidth matrix ``H = diag(σ) R diag(σ)``; ``R = I`` is the paper's axis-aligned kernel,
+    ``R`` = the data's (shrunk) correlation is the full kernel. With ``H_cc = L Lᵀ`` on the
+    conditioning block, weights are ``exp(-½‖L⁻¹(c − c_i)‖²)`` and each kernel's conditional
+    is ``N(x_i + β·(c − c_i), s²)`` with ``β = H_tc H_cc⁻¹``, ``s² = H_tt − β H_ct``.
 
     Attributes:
         level: which DOFs and parents.
-        scaled_t: per phase ``(G, F, M_p)`` features / bandwidth, transposed for the matrix
-            product; features are ``[target, past_1..N, parents]``.
-        bias: per phase ``(N+1, G, M_p)``: ``-½ Σ_f mask_f scaled_f²`` for ``n`` past values.
-        target: per phase ``(G, M_p)`` target values (kernel centres of the drawn DOF).
-        start_scaled_t, start_bias, start_target: the same restricted to the frames that begin
-            a phase, with no past values (the start density of a take's first frame).
-        target_bw: ``(G,)`` target bandwidth (kernel noise σ).
-        inv_bw: ``(G, F)`` inverse bandwidth of each feature (0 = unused feature).
+        whiten_t: ``(N+1, G, F, F)`` ``(L⁻¹)ᵀ`` with inactive features zeroed.
+        beta: ``(N+1, G, F)``; sd: ``(N+1, G)`` conditional kernel σ.
+        data_w: per phase ``(N+1, G, F, M_p)`` whitened data features, transposed.
+        bias: per phase ``(N+1, G, M_p)`` ``-½‖L⁻¹ c_i‖²``.
+        offset: per phase ``(N+1, G, M_p)`` ``x_i − β·c_i``.
+        start_data_w, start_bias, start_offset: the ``n = 0`` tables restricted to the frames
+            that begin a phase (the start density of a take's first frame).
     """
 
     level: Level
-    scaled_t: list[torch.Tensor]
+    whiten_t: torch.Tensor
+    beta: torch.Tensor
+    sd: torch.Tensor
+    data_w: list[torch.Tensor]
     bias: list[torch.Tensor]
-    target: list[torch.Tensor]
-    start_scaled_t: list[torch.Tensor]
+    offset: list[torch.Tensor]
+    start_data_w: list[torch.Tensor]
     start_bias: list[torch.Tensor]
-    start_target: list[torch.Tensor]
-    target_bw: torch.Tensor
-    inv_bw: torch.Tensor
+    start_offset: list[torch.Tensor]
 
 
 @dataclass(frozen=True)
@@ -122,6 +129,7 @@ class SamplerTables:
         phase_labels: ``(Φ,)`` label of each phase slot.
         bands, order, num_dofs: sizes.
         dtype: dtype of the sampling.
+        progress: whether the last feature is the progress through the phase.
     """
 
     levels: list[LevelTables]
@@ -130,12 +138,42 @@ class SamplerTables:
     order: int
     num_dofs: int
     dtype: torch.dtype
+    progress: bool = False
+
+
+def kernel_conditionals(sigma: torch.Tensor, corr: torch.Tensor, active: torch.Tensor
+                        ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Whitening and regression of the target on the active conditioning features.
+
+    Args:
+        sigma: ``(G, 1+F)`` kernel σ of ``[target, conditioning features]``.
+        corr: ``(G, 1+F, 1+F)`` kernel correlation.
+        active: ``(G, F)`` bool, conditioning features in use.
+
+    Returns:
+        ``whiten_t`` ``(G, F, F)``, ``beta`` ``(G, F)``, ``sd`` ``(G,)``.
+    """
+    act = torch.cat([torch.ones_like(active[:, :1]), active], dim=1).to(corr.dtype)
+    keep = act.unsqueeze(-1) * act.unsqueeze(-2)
+    eye = torch.eye(corr.shape[-1], dtype=corr.dtype)
+    r = corr * keep + eye * (1 - act).unsqueeze(-1)  # inactive features: decoupled
+    h = sigma.unsqueeze(-1) * r * sigma.unsqueeze(-2)
+    h_cc, h_tc, h_tt = h[:, 1:, 1:], h[:, 0, 1:], h[:, 0, 0]
+    chol = torch.linalg.cholesky(h_cc)
+    eye_f = torch.eye(h_cc.shape[-1], dtype=h.dtype).expand_as(h_cc)
+    w = torch.linalg.solve_triangular(chol, eye_f, upper=False)  # L⁻¹
+    a = active.to(h.dtype)
+    w = w * a.unsqueeze(-1) * a.unsqueeze(-2)
+    beta = torch.linalg.solve(h_cc, h_tc.unsqueeze(-1)).squeeze(-1) * a
+    var = (h_tt - (beta * h_tc).sum(-1)).clamp(min=1e-12 * h_tt)
+    return w.transpose(-1, -2), beta, var.sqrt()
 
 
 def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.ndarray],
                  levels: list[Level], order: int, sigma: torch.Tensor,
-                 phase_labels: Sequence[int], dtype: torch.dtype = torch.float32
-                 ) -> SamplerTables:
+                 phase_labels: Sequence[int], progress_bandwidth: float | None = None,
+                 kernel: str = "full", shrinkage: float = 1e-3,
+                 dtype: torch.dtype = torch.float32) -> SamplerTables:
     """Kernel tables from band-split takes.
 
     Args:
@@ -145,70 +183,85 @@ def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.nd
         order: ``N``, past values per DOF.
         sigma: ``(K, D)`` kernel σ of every DOF in every band.
         phase_labels: labels to build tables for.
+        progress_bandwidth: if given, every density also conditions on how far the frame is
+            through its phase (0..1), with this kernel σ.
+        kernel: ``"diagonal"`` (the paper's axis-aligned kernels) or ``"full"`` (kernel
+            correlations follow the data's, shrunk towards ``I`` by ``shrinkage``).
     """
+    if kernel not in ("full", "diagonal"):
+        raise ValueError(f"kernel must be 'full' or 'diagonal', got {kernel!r}")
     N = order
     K, _, D = band_takes[0].shape
-    xs, pasts, labs, first = [], [], [], []
+    xs, pasts, labs, first, progs = [], [], [], [], []
     for b, lab in zip(band_takes, label_takes, strict=True):
         T = b.shape[1]
         t = torch.arange(N, T)
+        progs.append(torch.as_tensor(phase_progress(np.asarray(lab)))[t])
         xs.append(b[:, t])  # (K, m, D)
         pasts.append(torch.stack([b[:, t - 1 - n] for n in range(N)], dim=2))  # (K, m, N, D)
         lab = torch.as_tensor(lab)
         labs.append(lab[t])
         first.append(lab[t] != lab[t - 1])
-    X = torch.cat(xs, 1)
-    Pst = torch.cat(pasts, 1)
+    X = torch.cat(xs, 1).double()
+    Pst = torch.cat(pasts, 1).double()
     phase = torch.cat(labs)
     is_start = torch.cat(first)
+    prog = torch.cat(progs).double()
+    M = X.shape[1]
     groups = [torch.nonzero(phase == p).flatten() for p in phase_labels]
     if any(len(g) == 0 for g in groups):
         missing = [int(p) for p, g in zip(phase_labels, groups, strict=True) if len(g) == 0]
         raise ValueError(f"phases {missing} have no frames after the first {N} of a take")
+    sigma = sigma.double()
     tables = []
     for lv in levels:
         dofs, par = lv.dofs, lv.parents
         S, P = par.shape
-        pidx = par.clamp(min=0)
-        feats = torch.cat([X[:, :, dofs].unsqueeze(-1),
-                           Pst[:, :, :, dofs].permute(0, 1, 3, 2),
-                           X[:, :, pidx.flatten()].reshape(K, -1, S, P)], dim=-1)  # (K,M,S,F)
-        feats = feats.permute(0, 2, 1, 3)  # (K, S, M, F)
-        bw_t = sigma[:, dofs]  # (K, S)
-        bw = torch.cat([bw_t.unsqueeze(-1).expand(K, S, 1 + N),
-                        sigma[:, pidx.flatten()].reshape(K, S, P)], dim=-1)
-        inv = torch.where((par >= 0).unsqueeze(0).expand(K, S, P),
-                          1.0 / bw[..., 1 + N:], torch.zeros(()))
-        inv = torch.cat([1.0 / bw[..., : 1 + N], inv], dim=-1)  # (K, S, F)
-        inv[..., 0] = 0.0  # the target is never a conditioning feature
-        F = inv.shape[-1]
         G = K * S
-        masks = past_masks(N, F)
+        pidx = par.clamp(min=0)
+        feats = [X[:, :, dofs].unsqueeze(-1), Pst[:, :, :, dofs].permute(0, 1, 3, 2),
+                 X[:, :, pidx.flatten()].reshape(K, M, S, P)]
+        sig = [sigma[:, dofs].unsqueeze(-1).expand(K, S, 1 + N),
+               sigma[:, pidx.flatten()].reshape(K, S, P)]
+        valid = [torch.ones(S, N, dtype=torch.bool), par >= 0]
+        if progress_bandwidth is not None:
+            feats.append(prog.view(1, M, 1, 1).expand(K, M, S, 1))
+            sig.append(torch.full((K, S, 1), float(progress_bandwidth), dtype=torch.float64))
+            valid.append(torch.ones(S, 1, dtype=torch.bool))
+        f = torch.cat(feats, -1).permute(0, 2, 1, 3).reshape(G, M, -1)  # (G, M, 1+F)
+        sg = torch.cat(sig, -1).reshape(G, -1)
+        ok = torch.cat(valid, -1).unsqueeze(0).expand(K, S, -1).reshape(G, -1)  # (G, F)
+        F = ok.shape[1]
+        if kernel == "full":
+            z = (f - f.mean(1, keepdim=True)) / f.std(1, keepdim=True).clamp(min=1e-12)
+            corr = (z.transpose(1, 2) @ z) / (M - 1)
+            corr = (1 - shrinkage) * corr + shrinkage * torch.eye(F + 1, dtype=corr.dtype)
+        else:
+            corr = torch.eye(F + 1, dtype=torch.float64).expand(G, F + 1, F + 1)
+        wts, betas, sds = [], [], []
+        for n in range(N + 1):
+            act = ok.clone()
+            act[:, n:N] = False
+            w, be, sd = kernel_conditionals(sg, corr, act)
+            wts.append(w)
+            betas.append(be)
+            sds.append(sd)
+        whiten_t, beta, sd = torch.stack(wts), torch.stack(betas), torch.stack(sds)
+        c = f[..., 1:]  # (G, M, F)
+        cw = torch.einsum("gmf,ngfe->ngme", c, whiten_t)  # (N+1, G, M, F) whitened
+        bias_all = -0.5 * (cw**2).sum(-1)  # (N+1, G, M)
+        offset_all = f[..., 0].unsqueeze(0) - torch.einsum("gmf,ngf->ngm", c, beta)
         cols: list[list[torch.Tensor]] = [[], [], [], [], [], []]
         for g in groups:
-            f = feats[:, :, g].reshape(G, len(g), F)
-            sc = f * inv.reshape(G, 1, F)
-            b = torch.stack([-0.5 * (sc**2 * m).sum(-1) for m in masks])  # (N+1, G, M_p)
             s0 = is_start[g] if bool(is_start[g].any()) else torch.ones(len(g), dtype=torch.bool)
-            sc_t = sc.transpose(1, 2)
-            for out, x in zip(cols, (sc_t, b, f[..., 0], sc_t[..., s0], b[0][..., s0],
-                                     f[..., 0][..., s0]), strict=True):
+            dw = cw[:, :, g].transpose(-1, -2)  # (N+1, G, F, M_p)
+            parts = (dw, bias_all[:, :, g], offset_all[:, :, g], dw[0][..., s0],
+                     bias_all[0][:, g][:, s0], offset_all[0][:, g][:, s0])
+            for out, x in zip(cols, parts, strict=True):
                 out.append(x.contiguous().to(dtype))
-        tables.append(LevelTables(lv, *cols, bw_t.reshape(G).to(dtype),
-                                  inv.reshape(G, F).to(dtype)))
-    return SamplerTables(tables, torch.as_tensor(list(phase_labels)), K, N, D, dtype)
-
-
-def past_masks(order: int, num_features: int) -> list[torch.Tensor]:
-    """Feature masks ``(F,)`` for ``n = 0..N`` past values available (target never, parents
-    always)."""
-    out = []
-    for n in range(order + 1):
-        m = torch.ones(num_features, dtype=torch.float64)
-        m[0] = 0.0
-        m[1 + n: 1 + order] = 0.0
-        out.append(m)
-    return out
+        tables.append(LevelTables(lv, whiten_t.to(dtype), beta.to(dtype), sd.to(dtype), *cols))
+    return SamplerTables(tables, torch.as_tensor(list(phase_labels)), K, N, D, dtype,
+                         progress_bandwidth is not None)
 
 
 def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.Generator,
@@ -232,8 +285,9 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.G
         ph = torch.as_tensor([[slot[int(p)] for p in row] for row in phases.tolist()])
     except KeyError as e:
         raise ValueError(f"phase {e.args[0]} has no data in this model") from None
+    prog = torch.as_tensor(np.stack([phase_progress(row) for row in phases.numpy()]),
+                           dtype=dtype)  # (B, T)
     hist = torch.zeros(T, B, K, D, dtype=dtype)
-    masks = [m.to(dtype) for m in past_masks(N, tables.levels[0].inv_bw.shape[-1])]
     for t in tqdm(range(T), desc="sampling", unit="frame", disable=not progress, leave=False):
         n_av = min(t, N)
         cur = hist[t]  # (B, K, D)
@@ -247,18 +301,20 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.G
             if n_av:
                 pv[..., :n_av] = past[:, :, :, dofs].permute(1, 2, 3, 0)
             parv = cur[:, :, par.clamp(min=0).flatten()].reshape(B, K, S, P)
-            q = torch.cat([torch.zeros(B, K, S, 1, dtype=dtype), pv, parv], dim=-1)
-            q = (q.reshape(B, G, -1) * lt.inv_bw * masks[n_av]).transpose(0, 1)  # (G, B, F)
+            extra = [prog[:, t].view(B, 1, 1, 1).expand(B, K, S, 1)] if tables.progress else []
+            c = torch.cat([pv, parv, *extra], dim=-1).reshape(B, G, -1).transpose(0, 1)
+            c_w = torch.bmm(c, lt.whiten_t[n_av])  # (G, B, F) whitened
+            mean_c = (c * lt.beta[n_av].unsqueeze(1)).sum(-1)  # (G, B)
             for p, bsel in groups:
                 if t == 0:
-                    data, bias, target = lt.start_scaled_t[p], lt.start_bias[p], lt.start_target[p]
+                    data, bias, offset = lt.start_data_w[p], lt.start_bias[p], lt.start_offset[p]
                 else:
-                    data, bias, target = lt.scaled_t[p], lt.bias[p][n_av], lt.target[p]
-                log_w = kernel_log_weights(q[:, bsel], data, bias)
+                    data, bias, offset = lt.data_w[p][n_av], lt.bias[p][n_av], lt.offset[p][n_av]
+                log_w = kernel_log_weights(c_w[:, bsel], data, bias)
                 idx = draw_categorical(log_w, generator)  # (G, b)
-                centre = torch.gather(target, 1, idx)
+                centre = torch.gather(offset, 1, idx) + mean_c[:, bsel]
                 noise = torch.randn(centre.shape, generator=generator, dtype=dtype)
-                val = (centre + noise * lt.target_bw[:, None]).T.reshape(-1, K, S)
+                val = (centre + noise * lt.sd[n_av][:, None]).T.reshape(-1, K, S)
                 cur[bsel.unsqueeze(-1).unsqueeze(-1), torch.arange(K).view(1, K, 1),
                     dofs.view(1, 1, S)] = val
     return hist.permute(1, 2, 0, 3).contiguous()

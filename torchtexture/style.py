@@ -42,12 +42,21 @@ class StyleModel:
         wavelet: PyWavelets wavelet of the band split.
         feet: optional foot joint override, e.g. ``{'left': 'LeftFoot', 'right': 'RightFoot'}``.
         drop_reference_frame: drop frame 0 of a take when it is a reference pose.
+        progress_bandwidth: every density also conditions on how far the frame is through its
+            phase (0..1) with this kernel σ, which keeps all DOFs in step with the phase
+            timeline; ``None`` conditions on the phase label only, as the paper does.
+        kernel: ``"diagonal"``, the paper's axis-aligned Gaussian kernels, or ``"full"``,
+            kernels whose correlations follow the data's (shrunk towards the identity by
+            ``shrinkage``); see the README for how they compare.
+        shrinkage: weight of the identity in the full kernel's correlation.
     """
 
     def __init__(self, bands: int = 4, order: int = 4, sigma_scale: float = 0.1,
                  fps: float = 30.0, max_dims: int = 8, bandwidth: dict[str, float] | None = None,
                  wavelet: str = DEFAULT_WAVELET, feet: dict | None = None,
-                 drop_reference_frame: bool = True) -> None:
+                 drop_reference_frame: bool = True,
+                 progress_bandwidth: float | None = 0.05, kernel: str = "diagonal",
+                 shrinkage: float = 1e-3) -> None:
         self.bands = bands
         self.order = order
         self.sigma_scale = sigma_scale
@@ -57,13 +66,18 @@ class StyleModel:
         self.wavelet = wavelet
         self.feet = feet
         self.drop_reference_frame = drop_reference_frame
+        self.progress_bandwidth = progress_bandwidth
+        self.kernel = kernel
+        self.shrinkage = shrinkage
 
     # ------------------------------------------------------------------ params
     def get_params(self) -> dict:
         return {"bands": self.bands, "order": self.order, "sigma_scale": self.sigma_scale,
                 "fps": self.fps, "max_dims": self.max_dims, "bandwidth": dict(self.bandwidth),
                 "wavelet": self.wavelet, "feet": self.feet,
-                "drop_reference_frame": self.drop_reference_frame}
+                "drop_reference_frame": self.drop_reference_frame,
+                "progress_bandwidth": self.progress_bandwidth, "kernel": self.kernel,
+                "shrinkage": self.shrinkage}
 
     def _check_params(self) -> None:
         if not isinstance(self.bands, int) or self.bands < 1:
@@ -78,6 +92,10 @@ class StyleModel:
             raise StyleModelError(f"sigma_scale must be positive, got {self.sigma_scale}")
         if not self.fps > 0:
             raise StyleModelError(f"fps must be positive, got {self.fps}")
+        if self.kernel not in ("full", "diagonal"):
+            raise StyleModelError(f"kernel must be 'full' or 'diagonal', got {self.kernel!r}")
+        if not 0 < self.shrinkage <= 1:
+            raise StyleModelError(f"shrinkage must be in (0, 1], got {self.shrinkage}")
 
     @property
     def is_fitted(self) -> bool:
@@ -155,11 +173,12 @@ class StyleModel:
         names = self.spec_.dof_names
         root_rot = np.asarray([j == 0 and n not in ROOT_DERIVED
                                for j, n in zip(self.spec_.dof_joints, names, strict=True)])
+        extra = 0 if self.progress_bandwidth is None else 1
         self.levels_ = conditioning_levels(self.spec_.dof_joints, root_rot, skel.parents,
-                                           all_x.sum(0).numpy(), self.max_dims - 1 - N)
+                                           all_x.sum(0).numpy(), self.max_dims - 1 - N - extra)
         self.tables_: SamplerTables = build_tables(
             self.band_takes_, self.labels_, self.levels_, N, sigma,
-            self.phase_model_.labels)
+            self.phase_model_.labels, self.progress_bandwidth, self.kernel, self.shrinkage)
 
     # ------------------------------------------------------------------ sample
     def sample_tables(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
