@@ -34,6 +34,7 @@ from torchtexture.phases import (  # noqa: E402
     detect_contacts,
     find_feet,
 )
+from torchtexture.stats import leg_joints, main_rotation_column  # noqa: E402
 
 # Figure 2's markers: right flat green circle, right toe magenta triangle, left flat blue star,
 # left toe red square.
@@ -51,33 +52,23 @@ def load_take(name: str) -> Motion:
     return m.drop_first_frame() if has_reference_frame(m) else m
 
 
-def left_leg(motion: Motion) -> tuple[int, int, int]:
-    """Joint indices ``(hip, knee, ankle)`` of the left leg: the left foot's ankle, its parent
-    and grandparent."""
-    sk = motion.skeleton
-    ankle = find_feet(sk)["left"].ankle
-    knee = sk.parents[ankle]
-    hip = sk.parents[knee]
-    if hip < 0:
-        raise ValueError(f"the left ankle {sk.names[ankle]!r} has no knee and hip above it")
-    return hip, knee, ankle
+def left_leg(motion: Motion) -> tuple[int, int]:
+    """Joint indices ``(hip, knee)`` of the left leg, found from the left foot."""
+    return leg_joints(motion.skeleton, find_feet(motion.skeleton)["left"])
 
 
 def flexion_angle(motion: Motion, joint: int) -> tuple[str, np.ndarray]:
     """Name and values ``(T,)`` (deg, unwrapped) of ``joint``'s rotation channel with the
     largest variance: the flexion axis of a hip or knee in a walk."""
     sk = motion.skeleton
-    cols = [i for i, c in enumerate(sk.channels) if c.joint == joint and c.kind == "rotation"]
-    if not cols:
-        raise ValueError(f"joint {sk.names[joint]!r} has no rotation channels")
     ch = unwrap_rotations(sk, motion.channels)
-    best = max(cols, key=lambda i: ch[:, i].var())
+    best = main_rotation_column(ch, sk, joint)
     return f"{sk.names[joint]}.{sk.channels[best].bvh_name}", ch[:, best]
 
 
 def figure2(motion: Motion, path: Path, every: int = 3) -> Path:
     """Left hip angle over time with each frame's phase marked (markers every ``every``)."""
-    hip, _, _ = left_leg(motion)
+    hip, _ = left_leg(motion)
     name, angle = flexion_angle(motion, hip)
     labels = detect_contacts(motion).labels
     t = np.arange(motion.num_frames) / motion.fps
@@ -102,7 +93,7 @@ def figure2(motion: Motion, path: Path, every: int = 3) -> Path:
 
 def figure3(motion: Motion, path: Path, bands: int | None = None) -> Path:
     """Frequency bands of the left hip angle, highest frequencies at the top."""
-    hip, _, _ = left_leg(motion)
+    hip, _ = left_leg(motion)
     name, angle = flexion_angle(motion, hip)
     K = bands or default_bands(motion.fps, motion.num_frames)
     b = decompose(angle, K)  # (K, T), lowest first
@@ -128,7 +119,7 @@ def figure4(normal: Motion, funky: Motion, path: Path) -> Path:
     """Knee vs hip angle at every frame, normal walk and funky walk side by side."""
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.5))
     for ax, m, title in ((axes[0], normal, "(a) normal walk"), (axes[1], funky, "(b) funky walk")):
-        hip, knee, _ = left_leg(m)
+        hip, knee = left_leg(m)
         hname, h = flexion_angle(m, hip)
         kname, k = flexion_angle(m, knee)
         ax.plot(h, k, color="0.85", lw=0.6, zorder=1)

@@ -16,22 +16,14 @@ import numpy as np
 
 from torchtexture import StyleModel, read_bvh
 from torchtexture.data import cmu_take
-from torchtexture.phases import find_feet
 from torchtexture.physics import check
-from torchtexture.stats import kde_log_density, leg_joints, main_rotation_column
+from torchtexture.stats import hip_knee_angles, kde_log_density
 
 VARIANTS = {
     "paper: diagonal kernels, phase label": dict(progress_bandwidth=None),
     "default: diagonal kernels, phase label + progress": dict(),
     "full kernels (shrinkage 0.01), phase label + progress": dict(kernel="full", shrinkage=0.01),
 }
-
-
-def hip_knee(m) -> np.ndarray:
-    hip, knee = leg_joints(m.skeleton, find_feet(m.skeleton)["left"])
-    ch = m.channels
-    return ch[:, [main_rotation_column(ch, m.skeleton, hip),
-                  main_rotation_column(ch, m.skeleton, knee)]]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -49,10 +41,10 @@ def main(argv: list[str] | None = None) -> int:
         real = [model.prepare(t) for t in takes]
         samples = model.sample(args.samples, seconds=args.seconds, seed=args.seed)
         figs = [check(s) for s in samples]
-        hk = np.concatenate([hip_knee(s) for s in samples])
-        held = np.mean([kde_log_density(hip_knee(real[i]), hip_knee(real[1 - i])).mean()
-                        for i in range(2)])
-        samp = np.mean([kde_log_density(hk, hip_knee(real[1 - i])).mean() for i in range(2)])
+        hk = np.concatenate([hip_knee_angles(s) for s in samples])
+        held = np.mean([kde_log_density(hip_knee_angles(real[i]),
+                                        hip_knee_angles(real[1 - i])).mean() for i in range(2)])
+        samp = np.mean([kde_log_density(hk, hip_knee_angles(real[1 - i])).mean() for i in range(2)])
         vals = " | ".join(f"{np.mean([f[k] for f in figs]):.2f}" for k in keys)
         print(f"| {name} | {vals} | {samp / held:.3f} |")
     for t in takes:

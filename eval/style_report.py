@@ -25,6 +25,7 @@ from torchtexture.data import cmu_take
 from torchtexture.phases import FLIGHT, detect_contacts, find_feet, step_statistics
 from torchtexture.stats import (
     band_energy_table,
+    hip_knee_angles,
     kde_log_density,
     leg_joints,
     main_rotation_column,
@@ -33,14 +34,6 @@ from torchtexture.stats import (
 )
 
 STYLES = {"normal walk": ("35_01", "35_02"), "funky walk": ("131_01", "131_02")}
-
-
-def hip_knee(motion, side: str = "left") -> np.ndarray:
-    """``(T, 2)`` hip and knee flexion angles (deg) of one leg."""
-    skel = motion.skeleton
-    hip, knee = leg_joints(skel, find_feet(skel)[side])
-    ch = motion.channels
-    return ch[:, [main_rotation_column(ch, skel, hip), main_rotation_column(ch, skel, knee)]]
 
 
 def contact_summary(motions, planned=None) -> dict:
@@ -122,8 +115,8 @@ def report_style(name: str, takes: tuple[str, ...], n: int, seconds: float, seed
                           "median_dof_ratio": float(np.median(e_samp[k, live] / e_real[k, live]))})
 
     # 2. Figure 4 relation, leave-one-take-out
-    hk_real = [hip_knee(m) for m in real]
-    hk_samp = np.concatenate([hip_knee(m) for m in samples])
+    hk_real = [hip_knee_angles(m) for m in real]
+    hk_samp = np.concatenate([hip_knee_angles(m) for m in samples])
     held, samp = [], []
     for i in range(len(real)):
         ref = np.concatenate([hk_real[j] for j in range(len(real)) if j != i])

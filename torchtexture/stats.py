@@ -11,7 +11,8 @@ import numpy as np
 import torch
 
 from .kde import GaussianKDE
-from .phases import Foot
+from .motion import unwrap_rotations
+from .phases import Foot, find_feet
 from .skeleton import Skeleton
 
 
@@ -19,7 +20,10 @@ def leg_joints(skel: Skeleton, foot: Foot) -> tuple[int, int]:
     """``(hip, knee)`` joint indices above a foot: the knee is the ankle's parent, the hip the
     knee's parent (names are never assumed)."""
     knee = skel.parents[foot.ankle]
-    return skel.parents[knee], knee
+    hip = skel.parents[knee] if knee >= 0 else -1
+    if hip < 0:
+        raise ValueError(f"the ankle {skel.names[foot.ankle]!r} has no knee and hip above it")
+    return hip, knee
 
 
 def main_rotation_column(channels: np.ndarray, skel: Skeleton, joint: int) -> int:
@@ -29,6 +33,14 @@ def main_rotation_column(channels: np.ndarray, skel: Skeleton, joint: int) -> in
     if not cols:
         raise ValueError(f"joint {skel.names[joint]!r} has no rotation channel")
     return cols[int(np.argmax(channels[:, cols].var(axis=0)))]
+
+
+def hip_knee_angles(motion, side: str = "left") -> np.ndarray:
+    """``(T, 2)`` hip and knee flexion (deg, unwrapped) of one leg: the paper's Figure 4."""
+    skel = motion.skeleton
+    hip, knee = leg_joints(skel, find_feet(skel)[side])
+    ch = unwrap_rotations(skel, motion.channels)
+    return ch[:, [main_rotation_column(ch, skel, hip), main_rotation_column(ch, skel, knee)]]
 
 
 def windows(table: np.ndarray, length: int, stride: int = 1) -> np.ndarray:
