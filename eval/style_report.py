@@ -140,7 +140,14 @@ def report_style(name: str, takes: tuple[str, ...], n: int, seconds: float, seed
     div = np.concatenate([nearest_window_distance(windows(zs[i], L, 5),
                                                   windows(zs[(i + 1) % len(zs)], L))
                           for i in range(len(zs))])
+    # fair version: a model of the first take alone, its samples against that take
+    solo = StyleModel().fit(raw[0]).sample(n, seconds=seconds, seed=seed)
+    solo_z = [(spec.encode(m)[0] - mu_r) / np.where(safe, sd_r, 1.0) for m in solo]
+    solo_to_a = np.concatenate([nearest_window_distance(windows(t, L, 5), windows(z[0], L))
+                                for t in solo_z])
     copy = {"real_take_to_other_take_median": float(np.median(real_between)),
+            "solo_sample_to_its_take_median": float(np.median(solo_to_a)),
+            "solo_sample_to_its_take_min": float(solo_to_a.min()),
             "real_take_to_other_take_min": float(real_between.min()),
             "sample_to_real_median": float(np.median(samp_to_real)),
             "sample_to_real_min": float(samp_to_real.min()),
@@ -195,7 +202,11 @@ def print_report(results: list[dict]) -> None:
               f"(min {n['real_take_to_other_take_min']:.3f}); sample → real data median "
               f"{n['sample_to_real_median']:.3f} (min {n['sample_to_real_min']:.3f}); "
               f"diversity, sample → another seed's sample median "
-              f"{n['sample_to_other_sample_median']:.3f}")
+              f"{n['sample_to_other_sample_median']:.3f}. Leave-one-take-out: a model of "
+              f"{r['takes'][0]} alone, its samples → {r['takes'][0]} median "
+              f"{n['solo_sample_to_its_take_median']:.3f} (min "
+              f"{n['solo_sample_to_its_take_min']:.3f}) against {r['takes'][1]} → "
+              f"{r['takes'][0]} median {n['real_take_to_other_take_median']:.3f}")
 
 
 def plot_figure4(results: list[dict], path: Path) -> None:

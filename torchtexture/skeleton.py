@@ -232,14 +232,15 @@ def axis_rotation(angle: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:
     Returns:
         ``(..., 3, 3)``.
     """
-    c, s = torch.cos(angle), torch.sin(angle)
-    o, z = torch.ones_like(c), torch.zeros_like(c)
-    rx = torch.stack([o, z, z, z, c, -s, z, s, c], dim=-1)
-    ry = torch.stack([c, z, s, z, o, z, -s, z, c], dim=-1)
-    rz = torch.stack([c, -s, z, s, c, z, z, z, o], dim=-1)
-    axis = axis.expand(angle.shape)
-    m = torch.where((axis == 0)[..., None], rx, torch.where((axis == 1)[..., None], ry, rz))
-    return m.reshape(*angle.shape, 3, 3)
+    # Rodrigues about a unit axis e: R = I + sin θ K + (1 − cos θ) K², K = [e]ₓ.
+    skew = torch.zeros(3, 3, 3, dtype=angle.dtype, device=angle.device)
+    for a, (i, j) in enumerate(((2, 1), (0, 2), (1, 0))):
+        skew[a, i, j], skew[a, j, i] = 1.0, -1.0
+    k = skew[axis.expand(angle.shape)]  # (..., 3, 3)
+    eye = torch.eye(3, dtype=angle.dtype, device=angle.device)
+    s = torch.sin(angle)[..., None, None]
+    c1 = (1.0 - torch.cos(angle))[..., None, None]
+    return eye + s * k + c1 * (k @ k)
 
 
 def axis_angle_product(angles: torch.Tensor, axes: torch.Tensor) -> torch.Tensor:

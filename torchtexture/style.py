@@ -124,9 +124,9 @@ class StyleModel:
         for m in prepared:
             if m.num_frames < min_frames:
                 raise StyleModelError(
-                    f"take {m.name!r} has {m.num_frames} frames at {self.fps:g} fps; order "
-                    f"{self.order} needs at least {min_frames}: use a longer take or a lower "
-                    "order")
+                    f"take {m.name!r} is {m.duration:.2f} s long, {m.num_frames} frames at the "
+                    f"model's {self.fps:g} fps; order {self.order} needs at least {min_frames} "
+                    "frames: use a longer take or a lower order")
             if self.bands > max_bands(m.num_frames, self.wavelet):
                 raise StyleModelError(
                     f"take {m.name!r} has {m.num_frames} frames at {self.fps:g} fps, enough for "
