@@ -196,8 +196,11 @@ def test_phase_labels_priorities():
     heel = {"left": T([1, 0, 0, 0, 1], bool), "right": T([0, 0, 1, 0, 1], bool)}
     toe = {"left": T([1, 1, 0, 0, 0], bool), "right": T([0, 1, 1, 0, 0], bool)}
     lab = phase_labels(heel, toe)
-    assert lab.tolist() == [LEFT_FLAT, RIGHT_TOE, RIGHT_FLAT, FLIGHT, BOTH_FLAT]
-    assert lab[1] in (LEFT_TOE, RIGHT_TOE)
+    # frame 1: both feet on their toes after the left was flat -> the left foot's toe phase
+    assert lab.tolist() == [LEFT_FLAT, LEFT_TOE, RIGHT_FLAT, FLIGHT, BOTH_FLAT]
+    heel = {"left": T([0, 0], bool), "right": T([1, 0], bool)}
+    toe = {"left": T([0, 1], bool), "right": T([1, 1], bool)}
+    assert phase_labels(heel, toe).tolist() == [RIGHT_FLAT, RIGHT_TOE]
     assert label_segments(np.array([2, 2, 3])) == [(2, 0, 2), (3, 2, 3)]
 
 

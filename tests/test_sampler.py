@@ -8,7 +8,7 @@ import torch
 
 from torchtexture import StyleModel
 from torchtexture.features import ROOT_DERIVED
-from torchtexture.phases import phase_progress
+from torchtexture.phases import label_segments, phase_progress
 from torchtexture.sampler import kernel_conditionals
 
 
@@ -79,3 +79,43 @@ def test_paper_variant_without_progress(walk_35_01):
     assert m.levels_[0].parents.shape[1] == 8 - 1 - m.order
     bands, _ = m.sample_tables(2, frames=40, seed=0)
     assert torch.isfinite(bands).all()
+
+
+def test_sampler_replays_the_data_with_tiny_kernels():
+    """Past values line up with the data's: with σ → 0 the draw continues the data exactly."""
+    from torchtexture.sampler import Level, build_tables, sample_bands
+
+    x = (torch.arange(200, dtype=torch.float64) ** 2 / 100).view(1, 200, 1)  # (K, T, D)
+    labels = np.array([0] * 10 + [1] * 190)
+    tables = build_tables([x], [labels], [Level(torch.tensor([0]), torch.tensor([[-1]]))],
+                          order=2, sigma=torch.tensor([[1e-4]]), phase_labels=[0, 1],
+                          dtype=torch.float64)
+    out = sample_bands(tables, torch.ones(1, 30, dtype=torch.int64),
+                       torch.Generator().manual_seed(0))
+    # the only start frame of phase 1 is frame 10; from there the data is replayed
+    assert torch.allclose(out[0, 0, :, 0], x[0, 10:40, 0], atol=1e-3)
+
+
+def test_timeline_progress_and_no_repeated_phase():
+    from torchtexture.phase_model import PhaseModel
+
+    pm = PhaseModel.fit([np.array([0] * 5 + [1] * 10 + [0] * 7 + [1] * 9 + [0] * 3)])
+    labels, prog = pm.timeline(3, 100, torch.Generator().manual_seed(0))
+    for row, pr in zip(labels.numpy(), prog.numpy(), strict=True):
+        segs = label_segments(row)
+        for (a, _, _), (b, _, _) in zip(segs[:-1], segs[1:], strict=True):
+            assert a != b
+        for a, s, e in segs[:-1]:  # complete runs: observed lengths, progress spans (0, 1)
+            assert e - s in pm.durations[pm.labels.index(a)]
+            assert np.isclose(pr[s], 0.5 / (e - s)) and np.isclose(pr[e - 1], 1 - 0.5 / (e - s))
+    # a phase never followed by another does not follow itself
+    lone = PhaseModel.fit([np.array([0] * 4 + [1] * 6)])
+    lab, _ = lone.timeline(2, 60, torch.Generator().manual_seed(1))
+    assert all(len(set(r.tolist())) == 2 for r in lab)
+
+
+def test_progress_of_runs_cut_by_the_take():
+    p = phase_progress(np.array([0, 0, 1, 1, 1, 1, 0, 0]), typical={0: 4.0, 1: 4.0})
+    assert np.allclose(p[:2], [0.625, 0.875])  # counted back from its end
+    assert np.allclose(p[2:6], [0.125, 0.375, 0.625, 0.875])
+    assert np.allclose(p[6:], [0.125, 0.375])  # counted forward from its start

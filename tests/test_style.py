@@ -138,3 +138,33 @@ def test_damaged_model_file(model, tmp_path):
     torch.save(state, path)
     with pytest.raises(StyleModelError, match="damaged"):
         StyleModel.load(path)
+
+
+def test_rare_phases_are_merged_and_merging_terminates():
+    from torchtexture.style import merge_rare_phases
+
+    a = np.array([0, 0, 1, 1] + [2] * 20 + [3] * 20)
+    out = merge_rare_phases([a], 5)[0]
+    assert set(out.tolist()) == {2, 3} and out[:24].tolist() == [2] * 24
+    assert merge_rare_phases([np.array([0, 0, 1, 1])], 5)[0].tolist() == [0, 0, 0, 0]
+    # counted over all takes: a phase rare in one take but common overall is kept
+    b = np.array([1] * 10)
+    assert 1 in merge_rare_phases([a, b], 5)[0]
+
+
+def test_order_leaving_no_room_is_rejected(walk_35_01):
+    with pytest.raises(StyleModelError, match="max_dims"):
+        StyleModel(order=7).fit(walk_35_01)  # 1 + 7 + progress > 8
+    m = StyleModel(order=6, bands=2).fit(walk_35_01)  # 1 + 6 + progress = 8: no parents
+    assert m.levels_[0].parents.shape[1] == 1 and bool((m.levels_[-1].parents < 0).all())
+
+
+def test_huge_requests_are_refused(model):
+    with pytest.raises(StyleModelError, match="GiB"):
+        model.sample(1000, seconds=1e6)
+
+
+def test_save_into_a_folder_is_refused(model, tmp_path):
+    with pytest.raises(StyleModelError, match="folder"):
+        model.save(tmp_path)
+    assert list(tmp_path.iterdir()) == []

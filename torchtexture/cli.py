@@ -30,8 +30,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.run(args) or 0)
-    except (TorchTextureError, FileNotFoundError, KeyError, ValueError) as e:
+    except (TorchTextureError, OSError, KeyError, ValueError) as e:
         msg = e.args[0] if isinstance(e, KeyError) and e.args else e
+        if isinstance(e, OSError) and e.filename:
+            msg = f"{e.filename}: {e.strerror or e}"
         print(f"torchtexture {args.command}: error: {msg}", file=sys.stderr)
         return 2
 

@@ -36,7 +36,7 @@ class Motion:
     name: str = ""
 
     def __post_init__(self) -> None:
-        ch = np.asarray(self.channels, dtype=np.float64)
+        ch = np.array(self.channels, dtype=np.float64)  # own copy: never a view of another take
         if ch.ndim != 2 or ch.shape[1] != self.skeleton.num_channels:
             raise ValueError(
                 f"motion {self.name or ''} has channels of shape {ch.shape}; the skeleton has "

@@ -53,17 +53,36 @@ class PhaseModel:
         durations = tuple(tuple(c if c else p) for c, p in zip(complete, partial, strict=True))
         return cls(labels, trans, durations, starts)
 
-    def sample(self, n: int, frames: int, generator: torch.Generator) -> torch.Tensor:
-        """Phase label of every frame for ``n`` characters, ``(n, frames)`` int64.
+    @property
+    def typical_durations(self) -> dict[int, float]:
+        """Median observed run length (frames) of each label."""
+        return {lab: float(np.median(d)) for lab, d in zip(self.labels, self.durations,
+                                                           strict=True)}
 
-        Each timeline starts at the beginning of a phase drawn like the data's segments.
+    def timeline(self, n: int, frames: int, generator: torch.Generator
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Phase label and progress through the phase of every frame for ``n`` characters.
+
+        Each timeline starts at the beginning of a phase drawn like the data's segments; each
+        run's duration is drawn from that phase's observed durations; the successor from the
+        observed transitions (never the same phase again: that would only lengthen the run).
+
+        Returns:
+            labels ``(n, frames)`` int64 and progress ``(n, frames)`` float64 in ``(0, 1)``,
+            measured against each run's planned length (also for the run the end cuts).
         """
         L = len(self.labels)
-        out = torch.empty(n, frames, dtype=torch.int64)
+        labels = torch.empty(n, frames, dtype=torch.int64)
+        progress = torch.empty(n, frames, dtype=torch.float64)
         start_p = torch.as_tensor(self.starts / self.starts.sum())
-        trans = torch.as_tensor(self.transitions)
-        row_sums = trans.sum(1, keepdim=True)
-        trans = torch.where(row_sums > 0, trans / row_sums.clamp(min=1), start_p.expand(L, L))
+        trans = torch.as_tensor(self.transitions).clone()
+        for a in range(L):
+            if trans[a].sum() == 0:  # never seen followed: any other phase, as often as it starts
+                trans[a] = start_p
+                trans[a, a] = 0.0
+                if trans[a].sum() == 0:
+                    trans[a, a] = 1.0  # a single phase
+        trans = trans / trans.sum(1, keepdim=True)
         for b in range(n):
             cur = int(torch.multinomial(start_p, 1, generator=generator))
             t = 0
@@ -71,10 +90,16 @@ class PhaseModel:
                 d = self.durations[cur]
                 k = int(torch.randint(len(d), (1,), generator=generator))
                 length = max(1, int(d[k]))
-                out[b, t: t + length] = self.labels[cur]
+                end = min(frames, t + length)
+                labels[b, t:end] = self.labels[cur]
+                progress[b, t:end] = (torch.arange(end - t, dtype=torch.float64) + 0.5) / length
                 t += length
                 cur = int(torch.multinomial(trans[cur], 1, generator=generator))
-        return out
+        return labels, progress
+
+    def sample(self, n: int, frames: int, generator: torch.Generator) -> torch.Tensor:
+        """Phase label of every frame for ``n`` characters, ``(n, frames)`` int64."""
+        return self.timeline(n, frames, generator)[0]
 
     def to_dict(self) -> dict:
         return {"labels": list(self.labels), "transitions": self.transitions.tolist(),

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ContactError
+from .metrics import moving_average
 from .skeleton import Skeleton
 
 PHASE_NAMES = ("right flat", "right toe", "left flat", "left toe", "both flat", "flight")
@@ -189,12 +190,10 @@ def find_feet(skel: Skeleton,
 
 # ----------------------------------------------------------------------- contacts
 def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
-    if n <= 1:
-        return x
-    pad = n // 2
-    xp = np.pad(x, [(pad, n - 1 - pad)] + [(0, 0)] * (x.ndim - 1), mode="edge")
-    kernel = np.ones(n) / n
-    return np.apply_along_axis(lambda v: np.convolve(v, kernel, mode="valid"), 0, xp)
+    """Centred moving mean over ``n`` frames along axis 0 of ``(T, ...)``, edges repeated."""
+    flat = x.reshape(len(x), -1)
+    out = np.stack([moving_average(flat[:, i], n) for i in range(flat.shape[1])], axis=1)
+    return out.reshape(x.shape)
 
 
 def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
@@ -244,20 +243,23 @@ def _add_support(heel: dict[str, np.ndarray], toe: dict[str, np.ndarray],
 
 
 def phase_labels(heel: Mapping[str, np.ndarray], toe: Mapping[str, np.ndarray]) -> np.ndarray:
-    """Per-frame phase from heel/toe contacts of both feet (flat has priority over toe)."""
+    """Per-frame phase from heel/toe contacts of both feet (flat has priority over toe).
+
+    When both feet are on their toes, the frame keeps the foot of the phase before it (a foot
+    that was flat is now on its toe); with no such phase before, right toe."""
     rf, lf = heel["right"], heel["left"]
     rt, lt = toe["right"] & ~rf, toe["left"] & ~lf
     T = len(rf)
     lab = np.full(T, FLIGHT, dtype=np.int64)
     lab[lt] = LEFT_TOE
     lab[rt] = RIGHT_TOE
-    # both on toes: keep the foot that was flat most recently on its toe (it is leaving last)
     lab[lf] = LEFT_FLAT
     lab[rf] = RIGHT_FLAT
     lab[rf & lf] = BOTH_FLAT
-    both_toe = np.flatnonzero(rt & lt & ~rf & ~lf)
-    for t in both_toe:
-        lab[t] = lab[t - 1] if t > 0 and lab[t - 1] in (LEFT_TOE, RIGHT_TOE) else RIGHT_TOE
+    to_toe = {LEFT_FLAT: LEFT_TOE, RIGHT_FLAT: RIGHT_TOE, LEFT_TOE: LEFT_TOE,
+              RIGHT_TOE: RIGHT_TOE}
+    for t in np.flatnonzero(rt & lt):
+        lab[t] = to_toe.get(int(lab[t - 1]), RIGHT_TOE) if t > 0 else RIGHT_TOE
     return lab
 
 
@@ -273,13 +275,29 @@ def merge_short_phases(labels: np.ndarray, min_len: int) -> np.ndarray:
     return out
 
 
-def phase_progress(labels: np.ndarray) -> np.ndarray:
-    """How far each frame is through its phase run, ``(T,) -> (T,)`` in ``(0, 1)``: frame
-    ``t`` of a run ``[s, e)`` gets ``(t - s + 0.5) / (e - s)``."""
-    out = np.zeros(len(labels))
-    for _, s, e in label_segments(np.asarray(labels)):
-        out[s:e] = (np.arange(s, e) - s + 0.5) / (e - s)
-    return out
+def phase_progress(labels: np.ndarray, typical: Mapping[int, float] | None = None
+                   ) -> np.ndarray:
+    """How far each frame is through its phase run, ``(T,) -> (T,)`` in ``[0, 1]``.
+
+    Frame ``t`` of a run ``[s, e)`` gets ``(t - s + 0.5) / (e - s)``. A run cut by the start
+    or end of the take has an unknown length: with ``typical`` (frames per label) the first
+    run is counted back from its end and the last run forward from its start over that
+    typical length, clipped to ``[0, 1]``.
+    """
+    labels = np.asarray(labels)
+    T = len(labels)
+    out = np.zeros(T)
+    segs = label_segments(labels)
+    for lab, s, e in segs:
+        t = np.arange(s, e) + 0.5
+        d = (typical or {}).get(lab)
+        if d and len(segs) > 1 and s == 0:
+            out[s:e] = 1.0 - (e - t) / d
+        elif d and len(segs) > 1 and e == T:
+            out[s:e] = (t - s) / d
+        else:
+            out[s:e] = (t - s) / (e - s)
+    return np.clip(out, 0.0, 1.0)
 
 
 def label_segments(labels: np.ndarray) -> list[tuple[int, int, int]]:

@@ -172,7 +172,8 @@ def kernel_conditionals(sigma: torch.Tensor, corr: torch.Tensor, active: torch.T
 def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.ndarray],
                  levels: list[Level], order: int, sigma: torch.Tensor,
                  phase_labels: Sequence[int], progress_bandwidth: float | None = None,
-                 kernel: str = "full", shrinkage: float = 1e-3,
+                 kernel: str = "diagonal", shrinkage: float = 1e-3,
+                 typical_durations: dict[int, float] | None = None,
                  dtype: torch.dtype = torch.float32) -> SamplerTables:
     """Kernel tables from band-split takes.
 
@@ -187,6 +188,8 @@ def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.nd
             through its phase (0..1), with this kernel σ.
         kernel: ``"diagonal"`` (the paper's axis-aligned kernels) or ``"full"`` (kernel
             correlations follow the data's, shrunk towards ``I`` by ``shrinkage``).
+        typical_durations: frames per phase label, for the progress of runs cut by a take's
+            start or end (see :func:`~torchtexture.phases.phase_progress`).
     """
     if kernel not in ("full", "diagonal"):
         raise ValueError(f"kernel must be 'full' or 'diagonal', got {kernel!r}")
@@ -196,7 +199,7 @@ def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.nd
     for b, lab in zip(band_takes, label_takes, strict=True):
         T = b.shape[1]
         t = torch.arange(N, T)
-        progs.append(torch.as_tensor(phase_progress(np.asarray(lab)))[t])
+        progs.append(torch.as_tensor(phase_progress(np.asarray(lab), typical_durations))[t])
         xs.append(b[:, t])  # (K, m, D)
         pasts.append(torch.stack([b[:, t - 1 - n] for n in range(N)], dim=2))  # (K, m, N, D)
         lab = torch.as_tensor(lab)
@@ -265,7 +268,8 @@ def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.nd
 
 
 def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.Generator,
-                 progress: bool = False) -> torch.Tensor:
+                 progress: bool = False, timeline_progress: torch.Tensor | None = None
+                 ) -> torch.Tensor:
     """Draw band values for every character, frame, band and DOF.
 
     Args:
@@ -273,6 +277,8 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.G
         phases: ``(B, T)`` phase label of every frame of every character.
         generator: source of all randomness.
         progress: show a progress bar over frames.
+        timeline_progress: ``(B, T)`` progress through the phase of every frame (from
+            :meth:`PhaseModel.timeline`); default: from ``phases``, each run taken as complete.
 
     Returns:
         ``(B, K, T, D)`` sampled band values (sum over ``K`` for the DOF table).
@@ -285,8 +291,9 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.G
         ph = torch.as_tensor([[slot[int(p)] for p in row] for row in phases.tolist()])
     except KeyError as e:
         raise ValueError(f"phase {e.args[0]} has no data in this model") from None
-    prog = torch.as_tensor(np.stack([phase_progress(row) for row in phases.numpy()]),
-                           dtype=dtype)  # (B, T)
+    if timeline_progress is None:
+        timeline_progress = torch.as_tensor(np.stack([phase_progress(r) for r in phases.numpy()]))
+    prog = timeline_progress.to(dtype)  # (B, T)
     hist = torch.zeros(T, B, K, D, dtype=dtype)
     for t in tqdm(range(T), desc="sampling", unit="frame", disable=not progress, leave=False):
         n_av = min(t, N)

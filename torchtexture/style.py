@@ -9,6 +9,7 @@ scikit-learn; fitted state ends in ``_``.
 from __future__ import annotations
 
 import os
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -84,14 +85,19 @@ class StyleModel:
             raise StyleModelError(f"bands must be a whole number ≥ 1, got {self.bands!r}")
         if not isinstance(self.order, int) or self.order < 1:
             raise StyleModelError(f"order must be a whole number ≥ 1, got {self.order!r}")
-        if self.order + 1 > self.max_dims:
-            raise StyleModelError(f"order {self.order} needs {self.order + 1} dimensions per "
-                                  f"density but max_dims is {self.max_dims}: lower order or "
-                                  "raise max_dims")
+        need = self.order + 1 + (self.progress_bandwidth is not None)
+        if need > self.max_dims:
+            raise StyleModelError(
+                f"order {self.order} needs {need} dimensions per density (the value, {self.order}"
+                f" past values{', the phase progress' if need > self.order + 1 else ''}) but "
+                f"max_dims is {self.max_dims}: lower order or raise max_dims")
         if not self.sigma_scale > 0:
             raise StyleModelError(f"sigma_scale must be positive, got {self.sigma_scale}")
         if not self.fps > 0:
             raise StyleModelError(f"fps must be positive, got {self.fps}")
+        if self.progress_bandwidth is not None and not self.progress_bandwidth > 0:
+            raise StyleModelError("progress_bandwidth must be positive or None, got "
+                                  f"{self.progress_bandwidth}")
         if self.kernel not in ("full", "diagonal"):
             raise StyleModelError(f"kernel must be 'full' or 'diagonal', got {self.kernel!r}")
         if not 0 < self.shrinkage <= 1:
@@ -135,10 +141,10 @@ class StyleModel:
         labels = []
         for m in prepared:
             try:
-                c = detect_contacts(m, feet=self.feet, params=ContactParams())
+                labels.append(detect_contacts(m, feet=self.feet, params=ContactParams()).labels)
             except ContactError as e:
                 raise StyleModelError(f"cannot fit take {m.name!r}: {e}") from None
-            labels.append(merge_short_phases(c.labels, self.order + 1))
+        labels = merge_rare_phases(labels, self.order + 1)
         spec = FeatureSpec.from_motions(prepared)
         unknown = set(self.bandwidth) - set(spec.dof_names)
         if unknown:
@@ -178,7 +184,8 @@ class StyleModel:
                                            all_x.sum(0).numpy(), self.max_dims - 1 - N - extra)
         self.tables_: SamplerTables = build_tables(
             self.band_takes_, self.labels_, self.levels_, N, sigma,
-            self.phase_model_.labels, self.progress_bandwidth, self.kernel, self.shrinkage)
+            self.phase_model_.labels, self.progress_bandwidth, self.kernel, self.shrinkage,
+            self.phase_model_.typical_durations)
 
     # ------------------------------------------------------------------ sample
     def sample_tables(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
@@ -195,8 +202,10 @@ class StyleModel:
             raise StyleModelError(f"n must be a whole number ≥ 1, got {n!r}")
         gen = seed if isinstance(seed, torch.Generator) else torch.Generator().manual_seed(
             int(seed))
-        phases = self.phase_model_.sample(n, T, gen)
-        bands = sample_bands(self.tables_, phases, gen, progress=progress)
+        check_size(n, T, self.bands, self.spec_.num_dofs)
+        phases, prog = self.phase_model_.timeline(n, T, gen)
+        bands = sample_bands(self.tables_, phases, gen, progress=progress,
+                             timeline_progress=prog)
         return bands, phases
 
     def sample(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
@@ -239,8 +248,14 @@ class StyleModel:
             "labels": [torch.as_tensor(lab) for lab in self.labels_],
         }
         target = Path(path)
+        if target.is_dir():
+            raise StyleModelError(f"{target} is a folder: give a file name such as "
+                                  f"{target / 'style.pt'}")
         target.parent.mkdir(parents=True, exist_ok=True)
-        tmp = target.with_name(f".{target.name}.tmp")
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
+                                        dir=target.parent)
+        os.close(fd)
+        tmp = Path(tmp_name)
         try:
             torch.save(state, tmp)
             os.replace(tmp, target)
@@ -268,12 +283,15 @@ class StyleModel:
                                   f"not supported (this torchtexture reads {FORMAT_VERSION})")
         try:
             model = cls(**state["params"])
+            model._check_params()
             model.spec_ = FeatureSpec.from_dict(state["spec"])
             model.take_names_ = list(state["take_names"])
             model.scale_ = float(state["scale"])
             model.band_takes_ = list(state["bands"])
             model.labels_ = [lab.numpy() for lab in state["labels"]]
             model._build()
+        except StyleModelError as e:
+            raise StyleModelError(f"{p}: damaged style model ({e})") from None
         except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
             raise StyleModelError(f"{p}: damaged style model ({type(e).__name__}: {e})") from None
         return model
@@ -290,18 +308,41 @@ class StyleModel:
                 f"in {len(self.levels_)} levels, phases: {phases})")
 
 
-def merge_short_phases(labels: np.ndarray, min_frames: int) -> np.ndarray:
-    """Labels where every phase with fewer than ``min_frames`` frames in the whole take has
-    its runs merged into the preceding run (or the following one at the start)."""
-    lab = np.asarray(labels).copy()
-    while True:
-        counts = {int(v): int((lab == v).sum()) for v in np.unique(lab)}
-        rare = {v for v, c in counts.items() if c < min_frames}
-        if not rare or len(counts) == 1:
-            return lab
+MAX_SAMPLE_BYTES = 8 * 2**30
+
+
+def check_size(n: int, frames: int, bands: int, dofs: int) -> None:
+    """Refuse a request whose band tensor alone would not fit in memory (8 GiB)."""
+    need = 4 * n * frames * bands * dofs
+    if need > MAX_SAMPLE_BYTES:
+        raise StyleModelError(
+            f"{n} character(s) × {frames} frames would need {need / 2**30:.1f} GiB for the "
+            f"sampled bands (limit {MAX_SAMPLE_BYTES / 2**30:.0f} GiB): sample fewer characters "
+            "or shorter takes at a time")
+
+
+def merge_rare_phases(label_takes: Sequence[np.ndarray], min_frames: int) -> list[np.ndarray]:
+    """Per-take labels where every phase with fewer than ``min_frames`` frames over all takes
+    is merged into the nearest run, before it or else after it, of a phase that has enough.
+
+    A phase seen for a frame or two cannot support a conditional density; when no phase has
+    enough frames, every frame gets the most common phase.
+    """
+    flat = np.concatenate([np.asarray(lab) for lab in label_takes])
+    values, counts = np.unique(flat, return_counts=True)
+    keep = {int(v) for v, c in zip(values, counts, strict=True) if c >= min_frames}
+    commonest = int(values[np.argmax(counts)])
+    if not keep:
+        return [np.full_like(lab, commonest) for lab in label_takes]
+    out = []
+    for lab in label_takes:
+        lab = np.asarray(lab).copy()
         segs = label_segments(lab)
+        kept = [k for k, (v, _, _) in enumerate(segs) if v in keep]
         for k, (v, s, e) in enumerate(segs):
-            if v in rare:
-                nb = segs[k - 1][0] if k > 0 else (segs[k + 1][0] if k + 1 < len(segs) else v)
-                lab[s:e] = nb
-        # loop again: merging may leave new short phases only if every run was rare
+            if v in keep:
+                continue
+            before = [j for j in kept if j < k]
+            lab[s:e] = segs[before[-1] if before else kept[0]][0] if kept else commonest
+        out.append(lab)
+    return out

@@ -1,0 +1,45 @@
+"""The torchtexture command: fit and sample end to end, and one-line errors for bad input."""
+
+from __future__ import annotations
+
+import pytest
+
+from torchtexture import read_bvh
+from torchtexture.cli import main
+
+
+def test_fit_then_sample_writes_one_bvh_per_character(cmu_path, tmp_path, capsys):
+    model = tmp_path / "style.pt"
+    assert main(["fit", str(cmu_path("35_01")), "--bands", "3", "-o", str(model)]) == 0
+    assert model.is_file() and "StyleModel(" in capsys.readouterr().out
+    out = tmp_path / "walkers"
+    assert main(["sample", str(model), "-n", "2", "--seconds", "2", "--seed", "3",
+                 "-o", str(out)]) == 0
+    files = sorted(out.glob("*.bvh"))
+    assert [f.name for f in files] == ["sample_3_000.bvh", "sample_3_001.bvh"]
+    m = read_bvh(files[0])
+    assert m.num_frames == 60 and abs(m.fps - 30) < 1e-3
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["fit", "missing.bvh", "-o", "x.pt"], "cannot read the file"),
+    (["sample", "missing.pt", "-o", "out"], "no such style model file"),
+    (["fit", "{take}", "--bands", "9", "-o", "x.pt"], "lower bands"),
+    (["fit", "{take}", "--order", "7", "-o", "x.pt"], "max_dims"),
+    (["fit", "{take}", "-o", "{tmp}"], "is a folder"),
+])
+def test_errors_are_one_line(argv, expected, cmu_path, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    argv = [a.format(take=cmu_path("35_01"), tmp=tmp_path) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert expected in err and len(err.splitlines()) == 1 and "Traceback" not in err
+
+
+def test_sample_into_an_existing_file_is_an_error(cmu_path, tmp_path, capsys):
+    model = tmp_path / "style.pt"
+    main(["fit", str(cmu_path("35_01")), "--bands", "3", "-o", str(model)])
+    blocker = tmp_path / "taken"
+    blocker.write_text("a file, not a folder")
+    assert main(["sample", str(model), "-n", "1", "--seconds", "1", "-o", str(blocker)]) == 2
+    assert "taken" in capsys.readouterr().err
