@@ -3,9 +3,10 @@
     python eval/kernel_variants.py [--samples 6] [--seconds 6]
 
 Rows: the paper's axis-aligned kernels conditioned on the phase label only; the same plus the
-progress through the phase (the default); full-bandwidth kernels. Columns are the MuJoCo
-foot figures of ``torchtexture.physics.check`` (means over the samples), and the Figure 4
-log-density ratio (samples vs held-out real frames; 1 is the goal).
+progress through the phase (the default); full-bandwidth kernels; then the real takes at the
+samples' 30 fps. Columns are the MuJoCo foot figures of ``torchtexture.physics.check`` (means
+over the samples), and the Figure 4 log-density ratio (samples vs held-out real frames; 1 is
+the goal).
 """
 
 from __future__ import annotations
@@ -47,10 +48,13 @@ def main(argv: list[str] | None = None) -> int:
         samp = np.mean([kde_log_density(hk, hip_knee_angles(real[1 - i])).mean() for i in range(2)])
         vals = " | ".join(f"{np.mean([f[k] for f in figs]):.2f}" for k in keys)
         print(f"| {name} | {vals} | {samp / held:.3f} |")
-    for t in takes:
-        r = check(t.drop_first_frame())
-        vals = " | ".join(f"{r[k]:.2f}" for k in keys)
-        print(f"| real take {t.name} | {vals} | – |")
+    for t in takes:  # at the samples' 30 fps, over the 4 ways to pick every 4th frame
+        ref = t.drop_first_frame()
+        runs = [check(ref.slice(off).resample(30.0)) for off in range(4)]
+        vals = " | ".join(f"{np.mean([r[k] for r in runs]):.2f} "
+                          f"({min(r[k] for r in runs):.2f}–{max(r[k] for r in runs):.2f})"
+                          for k in keys)
+        print(f"| real take {t.name} at 30 fps, mean (range over 4 frame offsets) | {vals} | – |")
     return 0
 
 
