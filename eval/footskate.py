@@ -2,9 +2,12 @@
 
     python eval/footskate.py ../shared/data/cmu/*.bvh
     python eval/footskate.py --model style.pt -n 8 [FILE.bvh ...]
+    python eval/footskate.py ../shared/data/cmu/*.bvh --dynamic [--dynamic-helper]
 
 Rows: each BVH take, then (with --model) the mean of raw samples. Columns: GMD skate ratio,
 PhysDiff Penetrate / Float / Skate / Phys-Err (mm), max penetration and replay frames/s.
+``--dynamic`` adds a separate table (JSON key ``dynamic``): PD tracking in simulation, how
+long the humanoid stays up and how closely it follows (:mod:`torchtexture.dynamics`).
 Same as ``torchtexture check``; the logic lives in :mod:`torchtexture.physics`.
 """
 

@@ -185,15 +185,7 @@ def detect_scale(skeleton_units: Skeleton) -> tuple[float, str]:
             lengths.append(sum(np.linalg.norm(skeleton_units.offsets[j]) for j in chain[1:]))
         size, typical = float(np.mean(lengths)), _TYPICAL_LEG_M
     except ValueError:
-        import torch
-
-        from .skeleton import forward_kinematics
-
-        J = skeleton_units.num_joints
-        rot = torch.eye(3, dtype=torch.float64).expand(J, 3, 3)
-        pos = forward_kinematics(skeleton_units.parents, rot,
-                                 torch.as_tensor(skeleton_units.offsets))[0].numpy()
-        size, typical = float(np.ptp(pos[:, 1])), 1.7
+        size, typical = float(np.ptp(skeleton_units.rest_positions()[:, 1])), 1.7
     if size <= 0:
         return 1.0, "metres"
     name = min(_KNOWN_SCALES, key=lambda k: abs(math.log(size * _KNOWN_SCALES[k] / typical)))

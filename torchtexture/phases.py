@@ -114,13 +114,6 @@ def _side(name: str) -> str | None:
     return None
 
 
-def _rest_positions(skel: Skeleton) -> np.ndarray:
-    pos = np.zeros((skel.num_joints, 3))
-    for j, p in enumerate(skel.parents):
-        pos[j] = skel.offsets[j] + (pos[p] if p >= 0 else 0.0)
-    return pos
-
-
 def _foot_from_ankle(skel: Skeleton, ankle: int) -> Foot:
     desc = [k for k in range(ankle + 1, skel.num_joints) if ankle in skel.chain(k)]
     toes = [k for k in desc if "toe" in skel.names[k].lower() and not skel.is_end_site[k]]
@@ -167,7 +160,7 @@ def find_feet(skel: Skeleton,
     if len(found) == 2:
         return found
     # Topology: the two lowest End Sites in the rest pose, on different branches of the root.
-    rest = _rest_positions(skel)
+    rest = skel.rest_positions()
     ends = [j for j in range(skel.num_joints) if skel.is_end_site[j]]
     ends.sort(key=lambda j: rest[j, UP])
     for a in ends:

@@ -745,6 +745,12 @@ def add_check_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", default="out/footskate",
                    help="folder for footskate.json and the plots (default out/footskate)")
     p.add_argument("--no-plots", action="store_true", help="write the JSON only")
+    p.add_argument("--dynamic", action="store_true",
+                   help="also PD-track each take in simulation and report how long the "
+                        "humanoid stays up (a separate table and JSON key 'dynamic')")
+    p.add_argument("--dynamic-helper", action="store_true",
+                   help="--dynamic, with the root pushed towards the reference by a helper "
+                        "force (reported in N)")
 
 
 def _drop_reference_frame(motion):
@@ -757,30 +763,44 @@ def _drop_reference_frame(motion):
     return motion, False
 
 
-def check_files(paths: Sequence[str | Path], floor: float | str = 0.0,
-                keep_first_frame: bool = False) -> tuple[list[PhysicsReport], list[str]]:
-    """Reports of BVH files (one humanoid per skeleton), and notes about what was done."""
+def load_takes(paths: Sequence[str | Path], keep_first_frame: bool = False
+               ) -> tuple[list, list[str]]:
+    """BVH takes (frame 0 left out where it is a reference pose), and notes about that."""
     from .bvh import read_bvh
 
-    reports, notes = [], []
-    humanoids: list[Humanoid] = []
+    motions, notes = [], []
     for path in paths:
         motion = read_bvh(path)
         if not keep_first_frame:
             motion, dropped = _drop_reference_frame(motion)
             if dropped:
                 notes.append(f"{motion.name}: frame 0 is a reference pose, left out")
+        motions.append(motion)
+    return motions, notes
+
+
+def check_motions(motions: Sequence, floor: float | str = 0.0) -> list[PhysicsReport]:
+    """Reports of motions, one humanoid per skeleton."""
+    reports = []
+    humanoids: list[Humanoid] = []
+    for motion in motions:
         hum = next((h for h in humanoids if h.skeleton.same_layout(motion.skeleton)), None)
         if hum is None:
             hum = build_humanoid(motion.skeleton)
             humanoids.append(hum)
         reports.append(check_report(motion, floor=floor, humanoid=hum))
-    return reports, notes
+    return reports
 
 
-def check_samples(model_path: str | Path, n: int, seconds: float, seed: int,
-                  floor: float | str = 0.0) -> list[PhysicsReport]:
-    """Reports of ``n`` raw samples of a saved StyleModel."""
+def check_files(paths: Sequence[str | Path], floor: float | str = 0.0,
+                keep_first_frame: bool = False) -> tuple[list[PhysicsReport], list[str]]:
+    """Reports of BVH files (one humanoid per skeleton), and notes about what was done."""
+    motions, notes = load_takes(paths, keep_first_frame)
+    return check_motions(motions, floor), notes
+
+
+def sample_motions(model_path: str | Path, n: int, seconds: float, seed: int) -> list:
+    """``n`` raw samples of a saved StyleModel."""
     try:
         from .style import StyleModel
     except ImportError as e:
@@ -788,37 +808,58 @@ def check_samples(model_path: str | Path, n: int, seconds: float, seed: int,
                            f"available here ({e})") from None
     if n < 1:
         raise PhysicsError(f"the number of samples must be at least 1, got {n}")
-    motions = StyleModel.load(model_path).sample(n, seconds=seconds, seed=seed)
-    hum = build_humanoid(motions[0].skeleton)
-    return [check_report(m, floor=floor, humanoid=hum) for m in motions]
+    return StyleModel.load(model_path).sample(n, seconds=seconds, seed=seed)
+
+
+def check_samples(model_path: str | Path, n: int, seconds: float, seed: int,
+                  floor: float | str = 0.0) -> list[PhysicsReport]:
+    """Reports of ``n`` raw samples of a saved StyleModel."""
+    return check_motions(sample_motions(model_path, n, seconds, seed), floor)
 
 
 def run_check(args: argparse.Namespace) -> int:
-    """``torchtexture check`` / ``eval/footskate.py``: table on stdout, JSON and plots."""
+    """``torchtexture check`` / ``eval/footskate.py``: table on stdout, JSON and plots.
+
+    With ``--dynamic`` a second, separate table: PD tracking in simulation
+    (:mod:`torchtexture.dynamics`), under the JSON key ``dynamic``.
+    """
     if not args.files and not args.model:
         raise PhysicsError("give BVH files to check, or --model style.pt to check samples")
     floor = _parse_floor(args.floor)
     floor = "auto" if floor is None else floor
-    reports, notes = check_files(args.files, floor, args.keep_first_frame)
+    motions, notes = load_takes(args.files, args.keep_first_frame)
+    reports = check_motions(motions, floor)
     rows = [r.to_dict() for r in reports]
-    sample_rows: list[dict] = []
+    samples: list = []
+    sample_reports: list[PhysicsReport] = []
     if args.model:
-        samples = check_samples(args.model, args.samples, args.seconds, args.seed, floor)
-        sample_rows = [r.to_dict() for r in samples]
-        rows.append(mean_row(sample_rows, f"samples (raw, mean of {len(samples)})"))
+        samples = sample_motions(args.model, args.samples, args.seconds, args.seed)
+        sample_reports = check_motions(samples, floor)
+        rows.append(mean_row([r.to_dict() for r in sample_reports],
+                             f"samples (raw, mean of {len(samples)})"))
         notes.append("refined samples: not available yet (no refinement step in this version)")
-        reports += samples
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     payload = {"floor": floor, "params": asdict(CheckParams()), "rows": rows,
-               "samples": sample_rows, "notes": notes}
+               "samples": [r.to_dict() for r in sample_reports], "notes": notes}
+    dynamic_text = ""
+    if getattr(args, "dynamic", False) or getattr(args, "dynamic_helper", False):
+        from .dynamics import TrackingParams, dynamic_section
+
+        payload["dynamic"], dynamic_text = dynamic_section(
+            motions, [r.floor_m for r in reports], samples,
+            [r.floor_m for r in sample_reports],
+            TrackingParams(helper=getattr(args, "dynamic_helper", False)))
     (out / "footskate.json").write_text(json.dumps(payload, indent=2))
     if not args.no_plots:
-        for r in reports:
+        for r in reports + sample_reports:
             plot_report(r, out / f"{r.name}_feet.png")
     print(format_table(rows))
     for note in notes:
         print(f"note: {note}")
     print(f"floor: {'estimated per take' if floor == 'auto' else f'y = {floor:g} m'}; "
           f"replay speed is MuJoCo kinematics + collision per frame; wrote {out}/")
+    if dynamic_text:
+        print()
+        print(dynamic_text)
     return 0

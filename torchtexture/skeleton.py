@@ -102,6 +102,13 @@ class Skeleton:
                 d[j] = d[p] + 1
         return d
 
+    def rest_positions(self) -> np.ndarray:
+        """Joint positions ``(J, 3)`` of the rest pose (every rotation zero, offsets only)."""
+        pos = np.zeros((self.num_joints, 3))
+        for j, p in enumerate(self.parents):
+            pos[j] = self.offsets[j] + (pos[p] if p >= 0 else 0.0)
+        return pos
+
     def chain(self, j: int) -> list[int]:
         """Joint indices from the root down to ``j`` inclusive."""
         out = []

@@ -10,6 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
+from .bands import band_energy
 from .kde import GaussianKDE
 from .motion import unwrap_rotations
 from .phases import Foot, find_feet
@@ -74,7 +75,7 @@ def kde_log_density(points: np.ndarray, data: np.ndarray, bandwidth_factor: floa
 
 
 def band_energy_table(bands: Sequence[np.ndarray]) -> np.ndarray:
-    """Mean energy per band, ``[(K, T_i, D), ...] -> (K, D)``: mean squared deviation from
-    each take's band mean, averaged over takes weighted by length."""
-    num = sum(((b - b.mean(axis=1, keepdims=True)) ** 2).sum(axis=1) for b in bands)
-    return num / sum(b.shape[1] for b in bands)
+    """Mean energy per band, ``[(K, T_i, D), ...] -> (K, D)``: :func:`bands.band_energy` of
+    each take, averaged over takes weighted by length."""
+    total = sum(b.shape[1] for b in bands)
+    return sum(band_energy(b) * b.shape[1] for b in bands) / total
