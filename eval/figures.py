@@ -25,7 +25,7 @@ from torchtexture import Motion, read_bvh  # noqa: E402
 from torchtexture.bands import decompose  # noqa: E402
 from torchtexture.data import CMU_ACK, cmu_take  # noqa: E402
 from torchtexture.info import band_ranges, default_bands  # noqa: E402
-from torchtexture.motion import has_reference_frame, unwrap_rotations  # noqa: E402
+from torchtexture.motion import unwrap_rotations  # noqa: E402
 from torchtexture.phases import (  # noqa: E402
     LEFT_FLAT,
     LEFT_TOE,
@@ -48,8 +48,7 @@ PHASE_STYLE = {
 
 def load_take(name: str) -> Motion:
     """A CMU take by name, without its reference first frame when it has one."""
-    m = read_bvh(cmu_take(name))
-    return m.drop_first_frame() if has_reference_frame(m) else m
+    return read_bvh(cmu_take(name)).without_reference_frame()
 
 
 def left_leg(motion: Motion) -> tuple[int, int]:

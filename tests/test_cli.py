@@ -43,3 +43,15 @@ def test_sample_into_an_existing_file_is_an_error(cmu_path, tmp_path, capsys):
     blocker.write_text("a file, not a folder")
     assert main(["sample", str(model), "-n", "1", "--seconds", "1", "-o", str(blocker)]) == 2
     assert "taken" in capsys.readouterr().err
+
+
+def test_check_compares_takes_at_one_frame_rate(cmu_path, tmp_path, capsys):
+    import json
+
+    out = tmp_path / "fs"
+    assert main(["check", str(cmu_path("35_01")), "--fps", "30", "--no-plots",
+                 "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "resampled from 120 to 30 fps" in text and "reference pose" in text
+    row = json.loads((out / "footskate.json").read_text())["rows"][0]
+    assert row["frames"] == 90 and abs(row["fps"] - 30) < 1e-6  # 358 frames at 120 Hz -> 90

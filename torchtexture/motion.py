@@ -94,6 +94,10 @@ class Motion:
         """Without frame 0 (the reference / T-pose frame of some CMU takes)."""
         return self.slice(1)
 
+    def without_reference_frame(self) -> Motion:
+        """Frame 0 left out when it is a reference pose (:func:`has_reference_frame`)."""
+        return self.drop_first_frame() if has_reference_frame(self) else self
+
     def resample(self, fps: float) -> Motion:
         """Resampled to ``fps``.
 

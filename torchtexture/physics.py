@@ -740,6 +740,9 @@ def add_check_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--floor", default="0",
                    help="floor height in metres (BVH y), or 'auto' to estimate it from the "
                         "planted feet (default 0: the file's y = 0)")
+    p.add_argument("--fps", type=float, default=None,
+                   help="resample every take to this frame rate first, so takes at different "
+                        "rates (120 Hz mocap, 30 fps samples) are compared at one rate")
     p.add_argument("--keep-first-frame", action="store_true",
                    help="keep frame 0 even when it is a reference pose (CMU 35_*: a T-pose)")
     p.add_argument("--out", default="out/footskate",
@@ -753,28 +756,23 @@ def add_check_arguments(p: argparse.ArgumentParser) -> None:
                         "force (reported in N)")
 
 
-def _drop_reference_frame(motion):
-    try:
-        from .motion import has_reference_frame
-    except ImportError:  # older tree: keep every frame
-        return motion, False
-    if has_reference_frame(motion):
-        return motion.drop_first_frame(), True
-    return motion, False
-
-
-def load_takes(paths: Sequence[str | Path], keep_first_frame: bool = False
-               ) -> tuple[list, list[str]]:
-    """BVH takes (frame 0 left out where it is a reference pose), and notes about that."""
+def load_takes(paths: Sequence[str | Path], keep_first_frame: bool = False,
+               fps: float | None = None) -> tuple[list, list[str]]:
+    """BVH takes (frame 0 left out where it is a reference pose; resampled to ``fps`` if
+    given), and notes about that."""
     from .bvh import read_bvh
 
     motions, notes = [], []
     for path in paths:
         motion = read_bvh(path)
         if not keep_first_frame:
-            motion, dropped = _drop_reference_frame(motion)
-            if dropped:
+            kept = motion.without_reference_frame()
+            if kept.num_frames < motion.num_frames:
                 notes.append(f"{motion.name}: frame 0 is a reference pose, left out")
+            motion = kept
+        if fps is not None and abs(motion.fps - fps) > 1e-3 * fps:
+            notes.append(f"{motion.name}: resampled from {motion.fps:.4g} to {fps:g} fps")
+            motion = motion.resample(fps)
         motions.append(motion)
     return motions, notes
 
@@ -801,11 +799,8 @@ def check_files(paths: Sequence[str | Path], floor: float | str = 0.0,
 
 def sample_motions(model_path: str | Path, n: int, seconds: float, seed: int) -> list:
     """``n`` raw samples of a saved StyleModel."""
-    try:
-        from .style import StyleModel
-    except ImportError as e:
-        raise PhysicsError(f"--model needs torchtexture.style.StyleModel, which is not "
-                           f"available here ({e})") from None
+    from .style import StyleModel
+
     if n < 1:
         raise PhysicsError(f"the number of samples must be at least 1, got {n}")
     return StyleModel.load(model_path).sample(n, seconds=seconds, seed=seed)
@@ -827,13 +822,16 @@ def run_check(args: argparse.Namespace) -> int:
         raise PhysicsError("give BVH files to check, or --model style.pt to check samples")
     floor = _parse_floor(args.floor)
     floor = "auto" if floor is None else floor
-    motions, notes = load_takes(args.files, args.keep_first_frame)
+    motions, notes = load_takes(args.files, args.keep_first_frame, getattr(args, "fps", None))
     reports = check_motions(motions, floor)
     rows = [r.to_dict() for r in reports]
     samples: list = []
     sample_reports: list[PhysicsReport] = []
     if args.model:
         samples = sample_motions(args.model, args.samples, args.seconds, args.seed)
+        fps = getattr(args, "fps", None)
+        if fps is not None:
+            samples = [m.resample(fps) if abs(m.fps - fps) > 1e-3 * fps else m for m in samples]
         sample_reports = check_motions(samples, floor)
         rows.append(mean_row([r.to_dict() for r in sample_reports],
                              f"samples (raw, mean of {len(samples)})"))

@@ -19,7 +19,7 @@ import torch
 from .bands import DEFAULT_WAVELET, decompose, max_bands
 from .errors import ContactError, StyleModelError
 from .features import ROOT_DERIVED, FeatureSpec
-from .motion import Motion, has_reference_frame
+from .motion import Motion
 from .phase_model import PhaseModel
 from .phases import PHASE_NAMES, ContactParams, detect_contacts, label_segments
 from .sampler import SamplerTables, build_tables, conditioning_levels, sample_bands
@@ -162,8 +162,8 @@ class StyleModel:
 
     def prepare(self, m: Motion) -> Motion:
         """The take as the model sees it: reference frame dropped, resampled to ``fps``."""
-        if self.drop_reference_frame and has_reference_frame(m):
-            m = m.drop_first_frame()
+        if self.drop_reference_frame:
+            m = m.without_reference_frame()
         return m.resample(self.fps) if abs(m.fps - self.fps) > 1e-9 else m
 
     def _build(self) -> None:
