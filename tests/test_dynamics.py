@@ -6,8 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from synthetic import walker
 
-from torchtexture import Motion, Skeleton, read_bvh
+from torchtexture import Motion, read_bvh
 from torchtexture.cli import main as cli_main
 from torchtexture.data import cmu_take
 from torchtexture.dynamics import (
@@ -19,36 +20,9 @@ from torchtexture.dynamics import (
 )
 from torchtexture.physics import PhysicsError, build_humanoid, geom_lowest, replay
 
-ROT = ("Zrotation", "Yrotation", "Xrotation")
 RESULT_KEYS = {"name", "seconds", "upright_s", "upright_fraction", "fell", "fall_reason",
                "joint_error_deg", "root_error_m", "root_tilt_deg", "helper_force_n", "helper",
                "timestep", "steps", "realtime"}
-
-
-def walker() -> Skeleton:
-    """Hips (6 channels), two legs with toes, a spine and a head (as in test_physics)."""
-    names, parents, offsets, chans, ends = [], [], [], [], []
-
-    def add(name, parent, offset, ch=ROT, end=False):
-        names.append(name)
-        parents.append(parent)
-        offsets.append(offset)
-        chans.append(() if end else ch)
-        ends.append(end)
-        return len(names) - 1
-
-    root = add("Hips", -1, (0, 0, 0), ("Xposition", "Yposition", "Zposition") + ROT)
-    for side, x in (("Left", 0.1), ("Right", -0.1)):
-        up = add(f"{side}UpLeg", root, (x, 0, 0))
-        knee = add(f"{side}Leg", up, (0, -0.45, 0))
-        ankle = add(f"{side}Foot", knee, (0, -0.45, 0))
-        toe = add(f"{side}ToeBase", ankle, (0, -0.05, 0.12))
-        add(f"{side}ToeBase_End", toe, (0, 0, 0.05), end=True)
-    spine = add("Spine", root, (0, 0.25, 0))
-    add("Head", spine, (0, 0.3, 0))
-    add("Head_End", len(names) - 1, (0, 0.2, 0), end=True)
-    return Skeleton(tuple(names), tuple(parents), np.array(offsets, float), tuple(chans),
-                    tuple(ends))
 
 
 @pytest.fixture(scope="module")
