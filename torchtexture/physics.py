@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -38,7 +39,16 @@ from .errors import TorchTextureError
 from .phases import Foot, Step, find_feet
 from .skeleton import Skeleton
 
-SCENE_XML = Path(__file__).resolve().parent.parent / "models" / "scene.xml"
+
+def _scene_xml() -> Path:
+    """``models/scene.xml``: beside the package in a checkout, or where a regular install puts
+    the project's ``models/`` (``<prefix>/share/torchtexture/models``)."""
+    here = Path(__file__).resolve().parent.parent / "models" / "scene.xml"
+    installed = Path(sys.prefix) / "share" / "torchtexture" / "models" / "scene.xml"
+    return here if here.exists() else installed
+
+
+SCENE_XML = _scene_xml()
 # MuJoCo (x, y, z) = BVH (z, x, y): AXES_BVH_TO_MJ @ v_bvh = v_mj.
 AXES_BVH_TO_MJ = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
 FOOT_CONTYPE, BODY_CONTYPE = 1, 2
