@@ -1,8 +1,9 @@
-"""Command line: ``torchtexture fit | sample | crowd | check | info``.
+"""Command line: ``torchtexture fit | sample | check | info``.
 
-Each subcommand is a small function ``_cmd_<name>(args) -> int`` registered in
-:func:`build_parser`. Errors of torchtexture's own (bad files, bad options) print one clear
-line and exit with status 2, never a traceback.
+Each subcommand is an entry of :data:`torchtexture.cli_commands.COMMANDS` (arguments and a
+``run(args) -> int``), registered in :func:`build_parser`. Errors of torchtexture's own (bad
+files, bad options) and file-system errors print one clear line and exit with status 2, never
+a traceback.
 """
 
 from __future__ import annotations
