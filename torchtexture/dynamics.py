@@ -49,7 +49,14 @@ from dataclasses import asdict, dataclass
 import mujoco
 import numpy as np
 
-from .physics import Humanoid, PhysicsError, _validate, build_humanoid, motion_qpos
+from .physics import (
+    Humanoid,
+    PhysicsError,
+    _validate,
+    build_humanoid,
+    markdown_table,
+    motion_qpos,
+)
 from .skeleton import Skeleton
 
 GRAVITY = 9.81
@@ -394,9 +401,7 @@ def format_table(rows: Sequence[dict]) -> str:
     """Markdown table of :meth:`TrackingResult.to_dict` rows (or :func:`mean_row` rows)."""
     cols = [c for c in TABLE_COLUMNS if c[0] != "helper_force_n"
             or any(r.get("helper") for r in rows)]
-    head = ["take"] + [h for _, h, _ in cols]
-    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (
-        len(head) - 1)) + "|"]
+    body = []
     for r in rows:
         cells = [str(r["name"])]
         for key, _, fmt in cols:
@@ -405,8 +410,8 @@ def format_table(rows: Sequence[dict]) -> str:
                 cells.append(("yes" if v else "no") if isinstance(v, bool) else f"{v:.0%}")
             else:
                 cells.append(fmt.format(v))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        body.append(cells)
+    return markdown_table(["take"] + [h for _, h, _ in cols], body)
 
 
 def dynamic_section(motions: Sequence, floors: Sequence[float],

@@ -687,18 +687,24 @@ def mean_row(rows: Sequence[dict], name: str) -> dict:
     return out
 
 
+def markdown_table(head: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """A markdown table: first column left-aligned, the others right-aligned."""
+    lines = ["| " + " | ".join(head) + " |",
+             "|" + "|".join(["---"] + ["---:"] * (len(head) - 1)) + "|"]
+    lines += ["| " + " | ".join(cells) + " |" for cells in rows]
+    return "\n".join(lines)
+
+
 def format_table(rows: Sequence[dict]) -> str:
     """Markdown table of report dicts (``floor_m`` shown in mm)."""
-    head = ["take"] + [h for _, h, _ in TABLE_COLUMNS]
-    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] + ["---:"] * (
-        len(head) - 1)) + "|"]
+    body = []
     for r in rows:
         cells = [str(r["name"])]
         for key, _, fmt in TABLE_COLUMNS:
             v = r[key] * 1e3 if key == "floor_m" else r[key]
             cells.append(fmt.format(int(v)) if key == "frames" else fmt.format(v))
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+        body.append(cells)
+    return markdown_table(["take"] + [h for _, h, _ in TABLE_COLUMNS], body)
 
 
 def plot_report(report: PhysicsReport, path: str | Path, params: CheckParams | None = None
