@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-from synthetic import walker
 
 from torchtexture import Motion, read_bvh
 from torchtexture.cli import main as cli_main
@@ -18,21 +17,11 @@ from torchtexture.dynamics import (
     reference,
     track,
 )
-from torchtexture.physics import PhysicsError, build_humanoid, geom_lowest, replay
+from torchtexture.physics import PhysicsError, geom_lowest, replay
 
 RESULT_KEYS = {"name", "seconds", "upright_s", "upright_fraction", "fell", "fall_reason",
                "joint_error_deg", "root_error_m", "root_tilt_deg", "helper_force_n", "helper",
                "timestep", "steps", "realtime"}
-
-
-@pytest.fixture(scope="module")
-def skel():
-    return walker()
-
-
-@pytest.fixture(scope="module")
-def humanoid(skel):
-    return build_humanoid(skel)
 
 
 def _one_frame(skel, ch):

@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from synthetic import ROT, walker
+from synthetic import ROT
 
 from torchtexture import ContactError, Motion, Skeleton, read_bvh
 from torchtexture.cli import main as cli_main
@@ -25,16 +25,6 @@ from torchtexture.physics import (
 )
 
 CMU_TAKES = ("35_01", "35_02", "131_01", "131_02")
-
-
-@pytest.fixture(scope="module")
-def skel():
-    return walker()
-
-
-@pytest.fixture(scope="module")
-def humanoid(skel):
-    return build_humanoid(skel)
 
 
 @pytest.fixture(scope="module")

@@ -156,9 +156,7 @@ class Reference:
 def head_joint(skeleton: Skeleton) -> int:
     """The joint taken as the head: the highest rest-pose joint whose name has "head" in
     it, else the highest joint (End Sites included)."""
-    rest = np.zeros((skeleton.num_joints, 3))
-    for j in range(1, skeleton.num_joints):
-        rest[j] = rest[skeleton.parents[j]] + skeleton.offsets[j]
+    rest = skeleton.rest_positions()
     named = [j for j, n in enumerate(skeleton.names) if "head" in n.lower()]
     pool = named or list(range(skeleton.num_joints))
     return max(pool, key=lambda j: rest[j, 1])
