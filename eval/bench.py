@@ -22,9 +22,9 @@ import numpy as np
 import torch
 
 from torchtexture import StyleModel, read_bvh
+from torchtexture.analysis.phases import phase_progress
 from torchtexture.data import cmu_take
-from torchtexture.phases import phase_progress
-from torchtexture.sampler import SamplerTables
+from torchtexture.style.sampler import SamplerTables
 
 TAKES = {"35": ("35_01", "35_02"), "131": ("131_01", "131_02")}
 

@@ -22,11 +22,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from torchtexture import Motion, read_bvh  # noqa: E402
-from torchtexture.bands import decompose  # noqa: E402
-from torchtexture.data import CMU_ACK, cmu_take  # noqa: E402
-from torchtexture.info import band_ranges, default_bands  # noqa: E402
-from torchtexture.motion import unwrap_rotations  # noqa: E402
-from torchtexture.phases import (  # noqa: E402
+from torchtexture.analysis.bands import decompose  # noqa: E402
+from torchtexture.analysis.info import band_ranges, default_bands  # noqa: E402
+from torchtexture.analysis.phases import (  # noqa: E402
     LEFT_FLAT,
     LEFT_TOE,
     RIGHT_FLAT,
@@ -34,7 +32,9 @@ from torchtexture.phases import (  # noqa: E402
     detect_contacts,
     find_feet,
 )
-from torchtexture.stats import leg_joints, main_rotation_column  # noqa: E402
+from torchtexture.analysis.stats import leg_joints, main_rotation_column  # noqa: E402
+from torchtexture.data import CMU_ACK, cmu_take  # noqa: E402
+from torchtexture.motion.motion import unwrap_rotations  # noqa: E402
 
 # Figure 2's markers: right flat green circle, right toe magenta triangle, left flat blue star,
 # left toe red square.

@@ -16,9 +16,10 @@ import argparse
 import numpy as np
 
 from torchtexture import StyleModel, read_bvh
+from torchtexture.analysis.stats import hip_knee_angles
 from torchtexture.data import cmu_take
 from torchtexture.physics import check
-from torchtexture.stats import hip_knee_angles, kde_log_density
+from torchtexture.style.kde import kde_log_density
 
 VARIANTS = {
     "paper: diagonal kernels, phase label": dict(progress_bandwidth=None),

@@ -20,18 +20,18 @@ from pathlib import Path
 import numpy as np
 
 from torchtexture import ContactError, StyleModel, read_bvh
-from torchtexture.bands import decompose
-from torchtexture.data import cmu_take
-from torchtexture.phases import FLIGHT, detect_contacts, find_feet, step_statistics
-from torchtexture.stats import (
+from torchtexture.analysis.bands import decompose
+from torchtexture.analysis.phases import FLIGHT, detect_contacts, find_feet, step_statistics
+from torchtexture.analysis.stats import (
     band_energy_table,
     hip_knee_angles,
-    kde_log_density,
     leg_joints,
     main_rotation_column,
     nearest_window_distance,
     windows,
 )
+from torchtexture.data import cmu_take
+from torchtexture.style.kde import kde_log_density
 
 STYLES = {"normal walk": ("35_01", "35_02"), "funky walk": ("131_01", "131_02")}
 

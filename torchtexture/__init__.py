@@ -4,16 +4,17 @@ Pullen & Bregler 2002, "Synthesis of Cyclic Motions with Texture", with batched 
 densities in torch and a physical check in MuJoCo.
 """
 
-from .bvh import read_bvh, write_bvh
-from .errors import BVHError, ContactError, StyleModelError, TorchTextureError
-from .motion import Motion
-from .skeleton import Skeleton
-from .style import StyleModel
+from .errors import BVHError, ContactError, PhysicsError, StyleModelError, TorchTextureError
+from .motion.bvh import read_bvh, write_bvh
+from .motion.motion import Motion
+from .motion.skeleton import Skeleton
+from .style.model import StyleModel
 
 __all__ = [
     "BVHError",
     "ContactError",
     "Motion",
+    "PhysicsError",
     "Skeleton",
     "StyleModel",
     "StyleModelError",
@@ -22,4 +23,3 @@ __all__ = [
     "write_bvh",
 ]
 __version__ = "0.1.0"
-

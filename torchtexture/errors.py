@@ -22,3 +22,7 @@ class ContactError(TorchTextureError, ValueError):
 
 class StyleModelError(TorchTextureError, ValueError):
     """A StyleModel cannot be fitted, sampled or loaded as asked."""
+
+
+class PhysicsError(TorchTextureError, ValueError):
+    """A motion or skeleton cannot be replayed or checked as given."""

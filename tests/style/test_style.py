@@ -1,0 +1,170 @@
+"""StyleModel: fit on real CMU takes, deterministic batched sampling, save/load, bad input."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from torchtexture import Motion, StyleModel, StyleModelError, read_bvh
+from torchtexture.analysis.phases import LEFT_FLAT, RIGHT_FLAT, find_feet, label_segments
+
+
+@pytest.fixture(scope="module")
+def model(walk_35_01):
+    return StyleModel(bands=3, order=4).fit(walk_35_01)
+
+
+def test_sample_shapes_and_units(model):
+    takes = model.sample(3, seconds=4, seed=0)
+    assert len(takes) == 3
+    for m in takes:
+        assert m.num_frames == 120 and m.fps == 30
+        assert m.skeleton.same_layout(model.spec_.skeleton)
+        root = m.root_positions()
+        # a walk: the root stays at hip height and travels forward about 1 m/s or more
+        assert 0.8 < root[:, 1].mean() < 1.1
+        assert 2.0 < np.linalg.norm(root[-1, [0, 2]] - root[0, [0, 2]]) < 8.0
+
+
+def test_same_seed_same_output_bit_for_bit(model):
+    a = model.sample(2, frames=60, seed=7)
+    b = model.sample(2, frames=60, seed=7)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.channels, y.channels)
+
+
+def test_different_seeds_differ(model):
+    a = model.sample(1, frames=60, seed=1)[0]
+    b = model.sample(1, frames=60, seed=2)[0]
+    assert np.abs(a.channels - b.channels).max() > 1.0
+    two = model.sample(2, frames=60, seed=3)
+    assert np.abs(two[0].channels - two[1].channels).max() > 1.0
+
+
+def test_sampled_phases_follow_the_data(model):
+    bands, phases = model.sample_tables(4, frames=150, seed=0)
+    assert bands.shape == (4, 3, 150, model.spec_.num_dofs)
+    pm = model.phase_model_
+    seen = {(a, b) for i, a in enumerate(pm.labels) for j, b in enumerate(pm.labels)
+            if pm.transitions[i, j] > 0}
+    for row in phases.numpy():
+        segs = label_segments(row)
+        for (a, _, _), (b, _, _) in zip(segs[:-1], segs[1:], strict=True):
+            assert (a, b) in seen
+
+
+def test_samples_follow_their_phase_timeline(model):
+    """The foot the timeline plants is the low one: motion and phases are coherent."""
+    bands, phases = model.sample_tables(3, frames=240, seed=0)
+    feet = find_feet(model.spec_.skeleton)
+    for table, ph in zip(bands.sum(1).double(), phases.numpy(), strict=True):
+        p = model.spec_.decode(table, model.fps).positions()
+        left, right = p[:, feet["left"].toe, 1], p[:, feet["right"].toe, 1]
+        assert left[ph == LEFT_FLAT].mean() + 0.02 < right[ph == LEFT_FLAT].mean()
+        assert right[ph == RIGHT_FLAT].mean() + 0.02 < left[ph == RIGHT_FLAT].mean()
+
+
+def test_save_load_round_trip(model, tmp_path):
+    path = model.save(tmp_path / "style.pt")
+    loaded = StyleModel.load(path)
+    assert repr(loaded) == repr(model)
+    a = model.sample(2, frames=40, seed=5)
+    b = loaded.sample(2, frames=40, seed=5)
+    for x, y in zip(a, b, strict=True):
+        assert np.array_equal(x.channels, y.channels)
+
+
+def test_fit_two_takes(cmu_path):
+    takes = [read_bvh(cmu_path("35_01")), read_bvh(cmu_path("35_02"))]
+    m = StyleModel(bands=3).fit(takes)
+    assert m.take_names_ == ["35_01", "35_02"]
+    assert "2 take(s)" in repr(m)
+
+
+def test_repr_unfitted():
+    assert "not fitted" in repr(StyleModel())
+    with pytest.raises(StyleModelError, match="not fitted"):
+        StyleModel().sample(1)
+
+
+def test_different_skeletons_rejected(walk_35_01, walk_131_01):
+    with pytest.raises(StyleModelError, match="different skeleton"):
+        StyleModel().fit([walk_35_01, walk_131_01])
+
+
+def test_short_take_rejected(walk_35_01):
+    with pytest.raises(StyleModelError, match="at least"):
+        StyleModel(order=4).fit(walk_35_01.slice(1, 20))
+
+
+def test_too_many_bands_rejected(walk_35_01):
+    with pytest.raises(StyleModelError, match="lower bands"):
+        StyleModel(bands=8).fit(walk_35_01)
+
+
+def test_order_beyond_max_dims_rejected(walk_35_01):
+    with pytest.raises(StyleModelError, match="max_dims"):
+        StyleModel(order=8).fit(walk_35_01)
+
+
+def test_no_contacts_rejected(walk_35_01):
+    ch = walk_35_01.channels.copy()
+    x_col = [i for i, c in enumerate(walk_35_01.skeleton.channels)
+             if c.joint == 0 and c.kind == "position" and c.axis == 0][0]
+    ch[:, x_col] += 6.0 * np.arange(len(ch)) / walk_35_01.fps  # gliding at 6 m/s: no foot rests
+    gliding = Motion(walk_35_01.skeleton, ch, walk_35_01.fps, walk_35_01.scale, "glide")
+    with pytest.raises(StyleModelError, match="no foot contact"):
+        StyleModel().fit(gliding)
+
+
+def test_load_rejects_foreign_and_corrupt_files(tmp_path):
+    bad = tmp_path / "bad.pt"
+    bad.write_bytes(b"not a model")
+    with pytest.raises(StyleModelError, match="not a torchtexture style model"):
+        StyleModel.load(bad)
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"weights": torch.zeros(3)}, foreign)
+    with pytest.raises(StyleModelError, match="header"):
+        StyleModel.load(foreign)
+    with pytest.raises(StyleModelError, match="no such"):
+        StyleModel.load(tmp_path / "missing.pt")
+
+
+def test_damaged_model_file(model, tmp_path):
+    path = model.save(tmp_path / "style.pt")
+    state = torch.load(path, weights_only=True)
+    del state["spec"]
+    torch.save(state, path)
+    with pytest.raises(StyleModelError, match="damaged"):
+        StyleModel.load(path)
+
+
+def test_rare_phases_are_merged_and_merging_terminates():
+    from torchtexture.style.model import merge_rare_phases
+
+    a = np.array([0, 0, 1, 1] + [2] * 20 + [3] * 20)
+    out = merge_rare_phases([a], 5)[0]
+    assert set(out.tolist()) == {2, 3} and out[:24].tolist() == [2] * 24
+    assert merge_rare_phases([np.array([0, 0, 1, 1])], 5)[0].tolist() == [0, 0, 0, 0]
+    # counted over all takes: a phase rare in one take but common overall is kept
+    b = np.array([1] * 10)
+    assert 1 in merge_rare_phases([a, b], 5)[0]
+
+
+def test_order_leaving_no_room_is_rejected(walk_35_01):
+    with pytest.raises(StyleModelError, match="max_dims"):
+        StyleModel(order=7).fit(walk_35_01)  # 1 + 7 + progress > 8
+    m = StyleModel(order=6, bands=2).fit(walk_35_01)  # 1 + 6 + progress = 8: no parents
+    assert m.levels_[0].parents.shape[1] == 1 and bool((m.levels_[-1].parents < 0).all())
+
+
+def test_huge_requests_are_refused(model):
+    with pytest.raises(StyleModelError, match="GiB"):
+        model.sample(1000, seconds=1e6)
+
+
+def test_save_into_a_folder_is_refused(model, tmp_path):
+    with pytest.raises(StyleModelError, match="folder"):
+        model.save(tmp_path)
+    assert list(tmp_path.iterdir()) == []

@@ -1,0 +1,286 @@
+"""Read and write BVH files.
+
+Any joint names, any rotation channel order per joint, 3- and 6-channel joints, End Sites,
+CRLF or LF line ends. Errors in a file raise :class:`BVHError` naming the file, the line and
+what was expected. Writing goes to a temporary file in the target folder and is renamed into
+place, so a failed write leaves nothing behind.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import BVHError
+from .feet import find_feet
+from .motion import Motion
+from .skeleton import Skeleton, _parse_channel
+
+CMU_SCALE = 0.0254 / 0.45  # metres per CMU unit
+KNOWN_SCALES = {
+    "metres": 1.0,
+    "centimetres": 0.01,
+    "millimetres": 0.001,
+    "inches": 0.0254,
+    "CMU units": CMU_SCALE,
+}
+_TYPICAL_LEG_M = 0.95  # hip-to-toe length of an adult, used to guess the unit
+
+
+class _Lines:
+    """Line cursor that remembers line numbers for error messages."""
+
+    def __init__(self, path: str, text: str) -> None:
+        self.path = path
+        self.lines = text.splitlines()
+        self.i = 0
+
+    def error(self, msg: str, line: int | None = None) -> BVHError:
+        return BVHError(self.path, self.i if line is None else line, msg)
+
+    def next_tokens(self, expected: str) -> list[str]:
+        """Tokens of the next non-blank line (1-based line number kept in ``self.i``)."""
+        while self.i < len(self.lines):
+            self.i += 1
+            toks = self.lines[self.i - 1].split()
+            if toks:
+                return toks
+        raise BVHError(self.path, len(self.lines), f"file ends early: expected {expected}")
+
+
+def _floats(lines: _Lines, toks: list[str], n: int, what: str) -> list[float]:
+    if len(toks) != n:
+        raise lines.error(f"{what}: expected {n} numbers, found {len(toks)}")
+    try:
+        vals = [float(t) for t in toks]
+    except ValueError:
+        bad = next(t for t in toks if not _is_float(t))
+        raise lines.error(f"{what}: {bad!r} is not a number") from None
+    if not all(math.isfinite(v) for v in vals):
+        raise lines.error(f"{what}: NaN or infinite value")
+    return vals
+
+
+def _is_float(t: str) -> bool:
+    try:
+        float(t)
+        return True
+    except ValueError:
+        return False
+
+
+def _parse_hierarchy(lines: _Lines):
+    toks = lines.next_tokens("HIERARCHY")
+    if toks[0].upper() != "HIERARCHY":
+        raise lines.error(f"expected HIERARCHY, found {toks[0]!r}")
+    names: list[str] = []
+    parents: list[int] = []
+    offsets: list[list[float]] = []
+    chans: list[tuple[str, ...]] = []
+    ends: list[bool] = []
+    toks = lines.next_tokens("ROOT")
+    if toks[0].upper() != "ROOT" or len(toks) < 2:
+        raise lines.error("expected 'ROOT <name>'")
+    stack: list[int] = []  # open joints
+
+    def open_joint(name: str, end: bool) -> None:
+        tok = lines.next_tokens("{")
+        if tok != ["{"]:
+            raise lines.error(f"expected '{{' after joint {name!r}, found {' '.join(tok)!r}")
+        parent = stack[-1] if stack else -1
+        j = len(names)
+        names.append(name)
+        parents.append(parent)
+        off = lines.next_tokens("OFFSET")
+        if off[0].upper() != "OFFSET":
+            raise lines.error(f"expected OFFSET in joint {name!r}, found {off[0]!r}")
+        offsets.append(_floats(lines, off[1:], 3, f"OFFSET of {name!r}"))
+        if end:
+            chans.append(())
+        else:
+            ch = lines.next_tokens("CHANNELS")
+            if ch[0].upper() != "CHANNELS" or len(ch) < 2 or not ch[1].isdigit():
+                raise lines.error(f"expected 'CHANNELS <n> ...' in joint {name!r}")
+            n = int(ch[1])
+            if len(ch) - 2 != n:
+                raise lines.error(f"CHANNELS of {name!r} says {n} channels but lists {len(ch) - 2}")
+            for c in ch[2:]:
+                try:
+                    _parse_channel(j, c)
+                except ValueError as e:
+                    raise lines.error(f"in joint {name!r}: {e}") from None
+            chans.append(tuple(ch[2:]))
+        ends.append(end)
+        stack.append(j)
+
+    open_joint(" ".join(toks[1:]), False)
+    while stack:
+        toks = lines.next_tokens("JOINT, End Site or '}'")
+        key = toks[0].upper()
+        if key == "}":
+            stack.pop()
+        elif key == "JOINT" and len(toks) >= 2:
+            if ends[stack[-1]]:
+                raise lines.error("an End Site cannot have children")
+            open_joint(" ".join(toks[1:]), False)
+        elif key == "END":
+            open_joint(f"{names[stack[-1]]}_End", True)
+        elif key == "MOTION":
+            raise lines.error("hierarchy is truncated: MOTION found before every '{' was closed")
+        else:
+            raise lines.error(f"expected JOINT, End Site or '}}', found {' '.join(toks)!r}")
+    return names, parents, np.asarray(offsets), chans, ends
+
+
+def _parse_motion(lines: _Lines, num_channels: int) -> tuple[np.ndarray, float]:
+    toks = lines.next_tokens("MOTION")
+    if toks[0].upper() != "MOTION":
+        raise lines.error(f"expected MOTION after the hierarchy, found {' '.join(toks)!r}")
+    toks = lines.next_tokens("'Frames: <n>'")
+    if toks[0].lower() != "frames:" or len(toks) != 2 or not toks[1].isdigit():
+        raise lines.error("expected 'Frames: <number of frames>'")
+    n_frames = int(toks[1])
+    frames_line = lines.i
+    if n_frames == 0:
+        raise lines.error("the file has zero frames")
+    toks = lines.next_tokens("'Frame Time: <seconds>'")
+    if len(toks) != 3 or toks[0].lower() != "frame" or toks[1].lower() != "time:":
+        raise lines.error("expected 'Frame Time: <seconds per frame>'")
+    dt = _floats(lines, toks[2:], 1, "Frame Time")[0]
+    if dt <= 0:
+        raise lines.error(f"Frame Time must be positive, found {dt}")
+    rows = []
+    first_data_line = lines.i + 1
+    for k in range(lines.i, len(lines.lines)):
+        line = lines.lines[k]
+        if not line.strip():
+            continue
+        lines.i = k + 1
+        rows.append(_floats(lines, line.split(), num_channels, f"frame {len(rows)}"))
+    if len(rows) != n_frames:
+        raise BVHError(lines.path, frames_line,
+                       f"'Frames: {n_frames}' but the file has {len(rows)} frames of data "
+                       f"(from line {first_data_line})")
+    return np.asarray(rows, dtype=np.float64), 1.0 / dt
+
+
+def detect_scale(skeleton_units: Skeleton) -> tuple[float, str]:
+    """Guess metres per file unit from the leg length of a skeleton in file units.
+
+    Returns ``(scale, unit name)``; the unit is the one that makes hip-to-toe length closest
+    to an adult's (about 0.95 m). Falls back to the rest-pose height (about 1.7 m) when no leg
+    is found.
+    """
+    try:
+        feet = find_feet(skeleton_units)
+        lengths = []
+        for foot in feet.values():
+            chain = skeleton_units.chain(foot.toe)
+            # Leg = from the first joint below the root-most branch point to the toe.
+            lengths.append(sum(np.linalg.norm(skeleton_units.offsets[j]) for j in chain[1:]))
+        size, typical = float(np.mean(lengths)), _TYPICAL_LEG_M
+    except ValueError:
+        size, typical = float(np.ptp(skeleton_units.rest_positions()[:, 1])), 1.7
+    if size <= 0:
+        return 1.0, "metres"
+    name = min(KNOWN_SCALES, key=lambda k: abs(math.log(size * KNOWN_SCALES[k] / typical)))
+    return KNOWN_SCALES[name], name
+
+
+def read_bvh(path: str | os.PathLike, scale: float | None = None,
+             skip_first_frame: bool = False) -> Motion:
+    """Read a BVH file into a :class:`Motion` in metres.
+
+    Args:
+        path: the ``.bvh`` file.
+        scale: metres per file unit; ``None`` detects it from the leg length (CMU files:
+            ``0.0254 / 0.45``).
+        skip_first_frame: drop frame 0 (a reference pose in some CMU takes).
+
+    Raises:
+        BVHError: the file is malformed (names file, line and what was expected).
+    """
+    p = str(path)
+    try:
+        text = Path(p).read_text(encoding="utf-8", errors="replace")
+    except OSError as e:
+        raise BVHError(p, 0, f"cannot read the file: {e.strerror or e}") from None
+    lines = _Lines(p, text)
+    names, parents, offsets, chans, ends = _parse_hierarchy(lines)
+    n_ch = sum(len(c) for c in chans)
+    values, fps = _parse_motion(lines, n_ch)
+    raw = Skeleton(tuple(names), tuple(parents), offsets, tuple(chans), tuple(ends))
+    if scale is None:
+        scale, _ = detect_scale(raw)
+    if not scale > 0:
+        raise ValueError(f"scale must be positive metres per file unit, got {scale}")
+    skel = Skeleton(tuple(names), tuple(parents), offsets * scale, tuple(chans), tuple(ends))
+    pos_cols = [i for i, c in enumerate(skel.channels) if c.kind == "position"]
+    values[:, pos_cols] *= scale
+    motion = Motion(skel, values, fps=fps, scale=float(scale), name=Path(p).stem)
+    if skip_first_frame:
+        motion = motion.drop_first_frame()
+    return motion
+
+
+def format_bvh(motion: Motion) -> str:
+    """The BVH text of ``motion`` in its source units (``motion.scale`` metres per unit)."""
+    sk = motion.skeleton
+    s = motion.scale
+    out = ["HIERARCHY"]
+    children = {j: sk.children(j) for j in range(sk.num_joints)}
+
+    def emit(j: int, indent: int) -> None:
+        tab = "\t" * indent
+        if sk.is_end_site[j]:
+            out.append(f"{tab}End Site")
+        else:
+            out.append(f"{tab}{'ROOT' if j == 0 else 'JOINT'} {sk.names[j]}")
+        out.append(f"{tab}{{")
+        o = sk.offsets[j] / s
+        out.append(f"{tab}\tOFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}")
+        if not sk.is_end_site[j]:
+            ch = sk.joint_channels[j]
+            out.append(f"{tab}\tCHANNELS {len(ch)} {' '.join(ch)}")
+        for k in children[j]:
+            emit(k, indent + 1)
+        out.append(f"{tab}}}")
+
+    emit(0, 0)
+    vals = motion.channels.copy()
+    pos_cols = [i for i, c in enumerate(sk.channels) if c.kind == "position"]
+    vals[:, pos_cols] /= s
+    out.append("MOTION")
+    out.append(f"Frames: {motion.num_frames}")
+    out.append(f"Frame Time: {1.0 / motion.fps:.8f}")
+    out.extend(" ".join(f"{v:.6f}" for v in row) for row in vals)
+    return "\n".join(out) + "\n"
+
+
+def write_bvh(motion: Motion, path: str | os.PathLike) -> Path:
+    """Write ``motion`` as BVH, keeping every joint's channel order and End Sites.
+
+    The file is written to a temporary name beside ``path`` and renamed, so a failure leaves
+    no half-written file.
+    """
+    target = Path(path)
+    text = format_bvh(motion)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
+            f.write(text)
+        # mkstemp makes the file private (0600); give it the mode a plain open() would
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, target)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return target

@@ -1,0 +1,348 @@
+"""``StyleModel``: the public entry point (``from torchtexture import StyleModel``).
+
+``fit`` analyses one or more takes of one skeleton — phases, frequency bands, the DOF table —
+and keeps them as kernel-density tables; there is no training. ``sample`` draws new takes
+with the paper's sequential conditional sampling. Parameters live in ``__init__`` as in
+scikit-learn; fitted state ends in ``_``.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from ..analysis.bands import DEFAULT_WAVELET, decompose, max_bands
+from ..analysis.phases import PHASE_NAMES, ContactParams, detect_contacts, label_segments
+from ..errors import ContactError, StyleModelError
+from ..motion.features import ROOT_DERIVED, FeatureSpec
+from ..motion.motion import Motion
+from .phase_model import PhaseModel
+from .sampler import SamplerTables, build_tables, conditioning_levels, sample_bands
+
+FORMAT = "torchtexture.StyleModel"
+FORMAT_VERSION = 1
+
+
+class StyleModel:
+    """Kernel-density model of a walk's texture (Pullen & Bregler 2002).
+
+    Args:
+        bands: number of additive frequency bands ``K``.
+        order: ``N``, past values each DOF is conditioned on (paper: 4).
+        sigma_scale: kernel width as a fraction of each feature's std (paper: 1/10).
+        fps: frame rate the takes are resampled to and samples come out at.
+        max_dims: at most this many dimensions per density (paper: 8); the parents a DOF is
+            conditioned on fill what ``1 + order`` leaves.
+        bandwidth: optional ``{dof name: σ}`` overriding the automatic kernel width of a DOF
+            (in its own units, all bands).
+        wavelet: PyWavelets wavelet of the band split.
+        feet: optional foot joint override, e.g. ``{'left': 'LeftFoot', 'right': 'RightFoot'}``.
+        drop_reference_frame: drop frame 0 of a take when it is a reference pose.
+        progress_bandwidth: every density also conditions on how far the frame is through its
+            phase (0..1) with this kernel σ, which keeps all DOFs in step with the phase
+            timeline; ``None`` conditions on the phase label only, as the paper does.
+        kernel: ``"diagonal"``, the paper's axis-aligned Gaussian kernels, or ``"full"``,
+            kernels whose correlations follow the data's (shrunk towards the identity by
+            ``shrinkage``); see the README for how they compare.
+        shrinkage: weight of the identity in the full kernel's correlation.
+    """
+
+    def __init__(self, bands: int = 4, order: int = 4, sigma_scale: float = 0.1,
+                 fps: float = 30.0, max_dims: int = 8, bandwidth: dict[str, float] | None = None,
+                 wavelet: str = DEFAULT_WAVELET, feet: dict | None = None,
+                 drop_reference_frame: bool = True,
+                 progress_bandwidth: float | None = 0.05, kernel: str = "diagonal",
+                 shrinkage: float = 1e-3) -> None:
+        self.bands = bands
+        self.order = order
+        self.sigma_scale = sigma_scale
+        self.fps = fps
+        self.max_dims = max_dims
+        self.bandwidth = dict(bandwidth or {})
+        self.wavelet = wavelet
+        self.feet = feet
+        self.drop_reference_frame = drop_reference_frame
+        self.progress_bandwidth = progress_bandwidth
+        self.kernel = kernel
+        self.shrinkage = shrinkage
+
+    # ------------------------------------------------------------------ params
+    def get_params(self) -> dict:
+        return {"bands": self.bands, "order": self.order, "sigma_scale": self.sigma_scale,
+                "fps": self.fps, "max_dims": self.max_dims, "bandwidth": dict(self.bandwidth),
+                "wavelet": self.wavelet, "feet": self.feet,
+                "drop_reference_frame": self.drop_reference_frame,
+                "progress_bandwidth": self.progress_bandwidth, "kernel": self.kernel,
+                "shrinkage": self.shrinkage}
+
+    def _check_params(self) -> None:
+        if not isinstance(self.bands, int) or self.bands < 1:
+            raise StyleModelError(f"bands must be a whole number ≥ 1, got {self.bands!r}")
+        if not isinstance(self.order, int) or self.order < 1:
+            raise StyleModelError(f"order must be a whole number ≥ 1, got {self.order!r}")
+        need = self.order + 1 + (self.progress_bandwidth is not None)
+        if need > self.max_dims:
+            raise StyleModelError(
+                f"order {self.order} needs {need} dimensions per density (the value, {self.order}"
+                f" past values{', the phase progress' if need > self.order + 1 else ''}) but "
+                f"max_dims is {self.max_dims}: lower order or raise max_dims")
+        if not self.sigma_scale > 0:
+            raise StyleModelError(f"sigma_scale must be positive, got {self.sigma_scale}")
+        if not self.fps > 0:
+            raise StyleModelError(f"fps must be positive, got {self.fps}")
+        if self.progress_bandwidth is not None and not self.progress_bandwidth > 0:
+            raise StyleModelError("progress_bandwidth must be positive or None, got "
+                                  f"{self.progress_bandwidth}")
+        if self.kernel not in ("full", "diagonal"):
+            raise StyleModelError(f"kernel must be 'full' or 'diagonal', got {self.kernel!r}")
+        if not 0 < self.shrinkage <= 1:
+            raise StyleModelError(f"shrinkage must be in (0, 1], got {self.shrinkage}")
+
+    @property
+    def is_fitted(self) -> bool:
+        return hasattr(self, "spec_")
+
+    def _require_fitted(self) -> None:
+        if not self.is_fitted:
+            raise StyleModelError("this StyleModel is not fitted: call fit(takes) or "
+                                  "StyleModel.load(path) first")
+
+    # --------------------------------------------------------------------- fit
+    def fit(self, takes: Motion | Sequence[Motion]) -> StyleModel:
+        """Analyse ``takes`` (one Motion or several of one skeleton). Returns ``self``."""
+        self._check_params()
+        takes = [takes] if isinstance(takes, Motion) else list(takes)
+        if not takes:
+            raise StyleModelError("fit needs at least one take")
+        first = takes[0]
+        for m in takes[1:]:
+            if not first.skeleton.same_layout(m.skeleton):
+                raise StyleModelError(
+                    f"take {m.name!r} has a different skeleton from {first.name!r} (joints, "
+                    "channels or offsets differ): fit one style per skeleton")
+        prepared = [self.prepare(m) for m in takes]
+        min_frames = self.order + 2
+        for m in prepared:
+            if m.num_frames < min_frames:
+                raise StyleModelError(
+                    f"take {m.name!r} is {m.duration:.2f} s long, {m.num_frames} frames at the "
+                    f"model's {self.fps:g} fps; order {self.order} needs at least {min_frames} "
+                    "frames: use a longer take or a lower order")
+            if self.bands > max_bands(m.num_frames, self.wavelet):
+                raise StyleModelError(
+                    f"take {m.name!r} has {m.num_frames} frames at {self.fps:g} fps, enough for "
+                    f"at most {max_bands(m.num_frames, self.wavelet)} bands; bands={self.bands} "
+                    "asks for more: lower bands")
+        labels = []
+        for m in prepared:
+            try:
+                labels.append(detect_contacts(m, feet=self.feet, params=ContactParams()).labels)
+            except ContactError as e:
+                raise StyleModelError(f"cannot fit take {m.name!r}: {e}") from None
+        labels = merge_rare_phases(labels, self.order + 1)
+        spec = FeatureSpec.from_motions(prepared)
+        unknown = set(self.bandwidth) - set(spec.dof_names)
+        if unknown:
+            raise StyleModelError(f"bandwidth names unknown DOFs {sorted(unknown)}; modelled "
+                                  f"DOFs: {', '.join(spec.dof_names)}")
+        tables = [spec.encode(m)[0] for m in prepared]
+        bands = [torch.as_tensor(decompose(t, self.bands, self.wavelet)) for t in tables]
+        self.spec_ = spec
+        self.take_names_ = [m.name for m in prepared]
+        self.scale_ = float(first.scale)
+        self.band_takes_ = bands
+        self.labels_ = [np.asarray(lab, dtype=np.int64) for lab in labels]
+        self._build()
+        return self
+
+    def prepare(self, m: Motion) -> Motion:
+        """The take as the model sees it: reference frame dropped, resampled to ``fps``."""
+        if self.drop_reference_frame:
+            m = m.without_reference_frame()
+        return m.resample(self.fps) if abs(m.fps - self.fps) > 1e-9 else m
+
+    def _build(self) -> None:
+        """Derived state (phase model, conditioning, kernel tables) from the analysis."""
+        N = self.order
+        self.phase_model_ = PhaseModel.fit(self.labels_)
+        all_x = torch.cat([b[:, N:] for b in self.band_takes_], dim=1)  # (K, M, D)
+        sigma = (self.sigma_scale * all_x.std(dim=1)).clamp(min=1e-8)
+        for name, s in self.bandwidth.items():
+            sigma[:, self.spec_.column(name)] = float(s)
+        self.sigma_ = sigma
+        skel = self.spec_.skeleton
+        names = self.spec_.dof_names
+        root_rot = np.asarray([j == 0 and n not in ROOT_DERIVED
+                               for j, n in zip(self.spec_.dof_joints, names, strict=True)])
+        extra = 0 if self.progress_bandwidth is None else 1
+        self.levels_ = conditioning_levels(self.spec_.dof_joints, root_rot, skel.parents,
+                                           all_x.sum(0).numpy(), self.max_dims - 1 - N - extra)
+        self.tables_: SamplerTables = build_tables(
+            self.band_takes_, self.labels_, self.levels_, N, sigma,
+            self.phase_model_.labels, self.progress_bandwidth, self.kernel, self.shrinkage,
+            self.phase_model_.typical_durations)
+
+    # ------------------------------------------------------------------ sample
+    def sample_tables(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
+                      seed: int | torch.Generator = 0, progress: bool = False
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Sampled DOF tables and the phase timeline they were drawn in.
+
+        Returns:
+            bands ``(n, K, T, D)`` (sum over ``K`` = DOF table) and phases ``(n, T)``.
+        """
+        self._require_fitted()
+        T = self._frames(seconds, frames)
+        if not isinstance(n, int) or n < 1:
+            raise StyleModelError(f"n must be a whole number ≥ 1, got {n!r}")
+        gen = seed if isinstance(seed, torch.Generator) else torch.Generator().manual_seed(
+            int(seed))
+        check_size(n, T, self.bands, self.spec_.num_dofs)
+        phases, prog = self.phase_model_.timeline(n, T, gen)
+        bands = sample_bands(self.tables_, phases, gen, progress=progress,
+                             timeline_progress=prog)
+        return bands, phases
+
+    def sample(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
+               seed: int | torch.Generator = 0, progress: bool = False) -> list[Motion]:
+        """``n`` new takes of ``seconds`` (default 10) or ``frames`` frames each.
+
+        Same seed, same output, bit for bit; different seeds give different walks. Each take
+        starts at the origin heading along +Z.
+        """
+        bands, _ = self.sample_tables(n, seconds, frames, seed, progress)
+        return self.to_motions(bands, prefix=f"sample_{seed if isinstance(seed, int) else 'g'}")
+
+    def to_motions(self, bands: torch.Tensor, prefix: str = "sample") -> list[Motion]:
+        """Motions from sampled bands ``(n, K, T, D)`` (or tables ``(n, T, D)``)."""
+        self._require_fitted()
+        tables = (bands.sum(1) if bands.ndim == 4 else bands).double()
+        return [self.spec_.decode(tables[i], self.fps, scale=self.scale_,
+                                  name=f"{prefix}_{i:03d}") for i in range(tables.shape[0])]
+
+    def _frames(self, seconds: float | None, frames: int | None) -> int:
+        if seconds is not None and frames is not None:
+            raise StyleModelError("give seconds or frames, not both")
+        if frames is None:
+            secs = 10.0 if seconds is None else float(seconds)
+            if not secs > 0:
+                raise StyleModelError(f"seconds must be positive, got {seconds}")
+            frames = int(round(secs * self.fps))
+        if int(frames) < 1:
+            raise StyleModelError(f"frames must be at least 1, got {frames}")
+        return int(frames)
+
+    # ------------------------------------------------------------- save/load
+    def save(self, path: str | os.PathLike) -> Path:
+        """One file holding the analysis; loading it needs no source BVH."""
+        self._require_fitted()
+        state = {
+            "format": FORMAT, "version": FORMAT_VERSION, "params": self.get_params(),
+            "spec": self.spec_.to_dict(), "take_names": list(self.take_names_),
+            "scale": self.scale_, "bands": [b.clone() for b in self.band_takes_],
+            "labels": [torch.as_tensor(lab) for lab in self.labels_],
+        }
+        target = Path(path)
+        if target.is_dir():
+            raise StyleModelError(f"{target} is a folder: give a file name such as "
+                                  f"{target / 'style.pt'}")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
+                                        dir=target.parent)
+        os.close(fd)
+        tmp = Path(tmp_name)
+        try:
+            torch.save(state, tmp)
+            os.replace(tmp, target)
+        finally:
+            if tmp.exists():
+                tmp.unlink()
+        return target
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> StyleModel:
+        """A model saved with :meth:`save`. Raises ``StyleModelError`` for other files."""
+        p = Path(path)
+        if not p.is_file():
+            raise StyleModelError(f"{p}: no such style model file")
+        try:
+            state = torch.load(p, map_location="cpu", weights_only=True)
+        except Exception as e:  # torch raises many kinds for foreign or damaged files
+            raise StyleModelError(f"{p}: not a torchtexture style model (cannot be read: "
+                                  f"{type(e).__name__})") from None
+        if not isinstance(state, dict) or state.get("format") != FORMAT:
+            raise StyleModelError(f"{p}: not a torchtexture style model (no "
+                                  f"'{FORMAT}' header)")
+        if state.get("version") != FORMAT_VERSION:
+            raise StyleModelError(f"{p}: style model format version {state.get('version')} is "
+                                  f"not supported (this torchtexture reads {FORMAT_VERSION})")
+        try:
+            model = cls(**state["params"])
+            model._check_params()
+            model.spec_ = FeatureSpec.from_dict(state["spec"])
+            model.take_names_ = list(state["take_names"])
+            model.scale_ = float(state["scale"])
+            model.band_takes_ = list(state["bands"])
+            model.labels_ = [lab.numpy() for lab in state["labels"]]
+            model._build()
+        except StyleModelError as e:
+            raise StyleModelError(f"{p}: damaged style model ({e})") from None
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError) as e:
+            raise StyleModelError(f"{p}: damaged style model ({type(e).__name__}: {e})") from None
+        return model
+
+    def __repr__(self) -> str:
+        p = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items()
+                      if k in ("bands", "order", "sigma_scale", "fps"))
+        if not self.is_fitted:
+            return f"StyleModel({p}, not fitted)"
+        frames = sum(b.shape[1] for b in self.band_takes_)
+        phases = ", ".join(PHASE_NAMES[lab] for lab in self.phase_model_.labels)
+        return (f"StyleModel({p}; fitted on {len(self.take_names_)} take(s) "
+                f"[{', '.join(self.take_names_)}], {frames} frames, {self.spec_.num_dofs} DOFs "
+                f"in {len(self.levels_)} levels, phases: {phases})")
+
+
+MAX_SAMPLE_BYTES = 8 * 2**30
+
+
+def check_size(n: int, frames: int, bands: int, dofs: int) -> None:
+    """Refuse a request whose band tensor alone would not fit in memory (8 GiB)."""
+    need = 4 * n * frames * bands * dofs
+    if need > MAX_SAMPLE_BYTES:
+        raise StyleModelError(
+            f"{n} character(s) × {frames} frames would need {need / 2**30:.1f} GiB for the "
+            f"sampled bands (limit {MAX_SAMPLE_BYTES / 2**30:.0f} GiB): sample fewer characters "
+            "or shorter takes at a time")
+
+
+def merge_rare_phases(label_takes: Sequence[np.ndarray], min_frames: int) -> list[np.ndarray]:
+    """Per-take labels where every phase with fewer than ``min_frames`` frames over all takes
+    is merged into the nearest run, before it or else after it, of a phase that has enough.
+
+    A phase seen for a frame or two cannot support a conditional density; when no phase has
+    enough frames, every frame gets the most common phase.
+    """
+    flat = np.concatenate([np.asarray(lab) for lab in label_takes])
+    values, counts = np.unique(flat, return_counts=True)
+    keep = {int(v) for v, c in zip(values, counts, strict=True) if c >= min_frames}
+    commonest = int(values[np.argmax(counts)])
+    if not keep:
+        return [np.full_like(lab, commonest) for lab in label_takes]
+    out = []
+    for lab in label_takes:
+        lab = np.asarray(lab).copy()
+        segs = label_segments(lab)
+        kept = [k for k, (v, _, _) in enumerate(segs) if v in keep]
+        for k, (v, s, e) in enumerate(segs):
+            if v in keep:
+                continue
+            before = [j for j in kept if j < k]
+            lab[s:e] = segs[before[-1] if before else kept[0]][0] if kept else commonest
+        out.append(lab)
+    return out
