@@ -66,7 +66,7 @@ def summarize(motion: Motion, *, bands: int | None = None, feet: Mapping | None 
     Args:
         motion: the take (as read, in metres).
         bands: number of frequency bands; ``None`` picks :func:`default_bands`.
-        feet: foot override for :func:`~torchtexture.phases.find_feet`.
+        feet: foot override for :func:`~torchtexture.motion.feet.find_feet`.
         params: contact detector thresholds.
         skip_reference: analyse without frame 0 when it is a reference pose
             (:func:`~torchtexture.motion.has_reference_frame`).

@@ -189,7 +189,7 @@ def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.nd
         kernel: ``"diagonal"`` (the paper's axis-aligned kernels) or ``"full"`` (kernel
             correlations follow the data's, shrunk towards ``I`` by ``shrinkage``).
         typical_durations: frames per phase label, for the progress of runs cut by a take's
-            start or end (see :func:`~torchtexture.phases.phase_progress`).
+            start or end (see :func:`~torchtexture.analysis.phases.phase_progress`).
     """
     if kernel not in ("full", "diagonal"):
         raise ValueError(f"kernel must be 'full' or 'diagonal', got {kernel!r}")
