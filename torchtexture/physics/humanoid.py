@@ -26,6 +26,7 @@ from scipy.spatial.transform import Rotation
 from ..errors import PhysicsError
 from ..motion.feet import Foot, find_feet
 from ..motion.skeleton import Skeleton
+from ..motion.soles import SoleError, SoleParams, sole_boxes
 
 
 def _scene_xml() -> Path:
@@ -63,22 +64,15 @@ def bvh_rotations_to_mujoco(r: np.ndarray) -> np.ndarray:
 class HumanoidParams:
     """Body shape of the humanoid, as fractions of bone lengths where it scales.
 
-    Foot sizes are fractions of the ankle-to-ball length ``L`` (CMU: 0.13 m). The sole lies
-    below the ankle by ``heel_height * L`` and below the ball by ``ball_height * L``, "below"
-    being the direction of the shin in the rest pose (the shin is upright when the foot is
-    planted) — measured on CMU stance: ankle 6-7 cm, ball 2.5 cm, tip 1-2 cm above the floor.
+    The feet are the sole boxes of :mod:`torchtexture.motion.soles` (``sole``), the same
+    geometry that refinement pins to the floor.
     """
 
     total_mass: float = 70.0  # kg
     bone_radius: float = 0.12  # capsule radius / bone length
     min_radius: float = 0.02  # m
     max_radius: float = 0.06  # m
-    heel_height: float = 0.5
-    ball_height: float = 0.2
-    tip_height: float = 0.1
-    heel_back: float = 0.25  # the heel reaches this far behind the ankle
-    foot_width: float = 0.7
-    sole_thickness: float = 0.3
+    sole: SoleParams = SoleParams()
 
 
 @dataclass
@@ -118,47 +112,14 @@ def _bone_radius(length: float, p: HumanoidParams) -> float:
     return float(np.clip(p.bone_radius * length, p.min_radius, p.max_radius))
 
 
-def _sole_box(heel: np.ndarray, ball: np.ndarray, down: np.ndarray, width: float,
-              thickness: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Box whose bottom face runs from ``heel`` to ``ball`` (BVH local coords).
-
-    Returns centre ``(3,)``, rotation ``(3, 3)`` (columns: long axis, lateral, up) and
-    half sizes ``(3,)``, all in MuJoCo axes.
-    """
-    u = _unit(ball - heel)
-    up = _unit(-(down - (down @ u) * u))
-    lat = np.cross(up, u)
-    centre = 0.5 * (heel + ball) + 0.5 * thickness * up
-    rot = np.stack([u, lat, up], axis=1)
-    half = np.array([0.5 * np.linalg.norm(ball - heel), 0.5 * width, 0.5 * thickness])
-    return bvh_to_mujoco(centre), AXES_BVH_TO_MJ @ rot, half
-
-
 def _foot_boxes(skel: Skeleton, foot: Foot, p: HumanoidParams) -> list[tuple[int, tuple]]:
-    """Foot boxes as ``(body joint, (centre, rot, half))`` in that joint's frame."""
-    off = skel.offsets
-    ball_joint = foot.toe if foot.toe != foot.ankle else foot.tip
-    b = off[ball_joint] if ball_joint != foot.ankle else np.zeros(3)
-    L = float(np.linalg.norm(b))
-    if L < 1e-6:
-        raise PhysicsError(f"foot {skel.names[foot.ankle]!r} has no length: its toe joint sits "
-                           "on the ankle; name other foot joints")
-    f = b / L
-    shin = off[foot.ankle]
-    if np.linalg.norm(shin) < 1e-6 or abs(_unit(shin) @ f) > 0.95:
-        shin = np.array([0.0, -1.0, 0.0])
-    down = _unit(_unit(shin) - (_unit(shin) @ f) * f)
-    width, thick = p.foot_width * L, p.sole_thickness * L
-    heel = p.heel_height * L * down - p.heel_back * L * f
-    ball = b + p.ball_height * L * down
-    boxes = [(foot.ankle, _sole_box(heel, ball, down, width, thick))]
-    if ball_joint == foot.toe:  # a toe joint: a second box from the ball to the tip
-        tip = off[foot.tip] if foot.tip != foot.toe else 0.4 * L * f
-        if np.linalg.norm(tip) > 1e-6:
-            boxes.append((foot.toe, _sole_box(p.ball_height * L * down,
-                                              tip + p.tip_height * L * down, down, width,
-                                              thick)))
-    return boxes
+    """Foot boxes as ``(body joint, (centre, rot, half))`` in that joint's frame, MuJoCo axes."""
+    try:
+        boxes = sole_boxes(skel, foot, p.sole)
+    except SoleError as e:
+        raise PhysicsError(str(e)) from None
+    return [(b.joint, (bvh_to_mujoco(b.centre), AXES_BVH_TO_MJ @ b.rotation, b.half))
+            for b in boxes]
 
 
 def build_humanoid(skeleton: Skeleton, params: HumanoidParams | None = None,

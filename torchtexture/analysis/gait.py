@@ -1,0 +1,146 @@
+"""Gait statistics of walks: how long, wide and often a style steps, measured on its takes.
+
+These are the numbers a foot plan is drawn from when the user leaves a value to the style
+(:meth:`~torchtexture.style.plan.FootPlan.straight` and friends): step length, width and time
+with their spread, how a footfall divides into flat and toe parts, how far a foot turns out
+from the walking direction, and how long the trailing toe stays down after the other foot's
+phase has begun (the double support that the exclusive phase labels do not show).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+
+from ..motion.soles import flat_foot
+from .phases import (
+    BOTH_FLAT,
+    LEFT_FLAT,
+    LEFT_TOE,
+    RIGHT_FLAT,
+    RIGHT_TOE,
+    Contacts,
+    detect_contacts,
+)
+
+SIDES = ("left", "right")
+FOOT_LABELS = {"left": (LEFT_FLAT, LEFT_TOE, BOTH_FLAT), "right": (RIGHT_FLAT, RIGHT_TOE,
+                                                                    BOTH_FLAT)}
+
+
+@dataclass(frozen=True)
+class GaitStats:
+    """Per-style walking figures (metres, seconds, degrees).
+
+    Attributes:
+        step_length, step_length_std: distance between consecutive footfalls of alternating
+            feet along the walking direction.
+        step_width, step_width_std: their distance across it.
+        step_time, step_time_std: time between consecutive heel strikes.
+        stance: a footfall's duration as a multiple of the step time.
+        flat_fraction: the part of a footfall with the heel down.
+        toe_out: ``{'left': deg, 'right': deg}`` foot yaw minus walking direction (positive
+            turns the toes away from the body's centre line).
+        overlap: how long (s) a foot's toe stays down after its own phase labels end.
+        speed: mean forward speed of the root (m/s).
+        leg_length: hip to sole, the longest distance a foot can be from the hip (m).
+    """
+
+    step_length: float
+    step_length_std: float
+    step_width: float
+    step_width_std: float
+    step_time: float
+    step_time_std: float
+    stance: float
+    flat_fraction: float
+    toe_out: dict[str, float]
+    overlap: float
+    speed: float
+    leg_length: float
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+def _mean_std(v: Sequence[float], default: float, default_std: float = 0.0
+              ) -> tuple[float, float]:
+    v = [x for x in v if np.isfinite(x)]
+    return (float(np.mean(v)), float(np.std(v))) if v else (default, default_std)
+
+
+def foot_yaw(world_rot: np.ndarray, forward: np.ndarray) -> np.ndarray:
+    """Yaw (rad) of the foot axis ``forward`` ``(3,)`` under ankle rotations ``(..., 3, 3)``:
+    0 along +Z, positive towards +X."""
+    d = world_rot @ forward
+    return np.arctan2(d[..., 0], d[..., 2])
+
+
+def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = None,
+                    feet: Mapping | None = None) -> GaitStats:
+    """Gait figures of walks of one skeleton (each a :class:`~torchtexture.Motion`)."""
+    contacts = list(contacts) if contacts is not None else [detect_contacts(m, feet=feet)
+                                                              for m in motions]
+    lengths, widths, times, stances, flats, overlaps, speeds = [], [], [], [], [], [], []
+    toe_out: dict[str, list[float]] = {s: [] for s in SIDES}
+    skel = motions[0].skeleton
+    fd = contacts[0].feet
+    fwd_axis = {s: flat_foot(skel, fd[s]).forward for s in SIDES}
+    for m, c in zip(motions, contacts, strict=True):
+        pos, rot = _fk(m)
+        root = pos[:, 0, [0, 2]]
+        vel = np.gradient(root, axis=0) * m.fps
+        speed = np.linalg.norm(vel, axis=1)
+        if len(speed):
+            speeds.append(float(np.mean(speed)))
+        heading = np.arctan2(vel[:, 0], vel[:, 1])
+        moving = speed > 0.2
+        steps = c.steps
+        for a, b in zip(steps[:-1], steps[1:], strict=True):
+            if a.foot == b.foot:
+                continue
+            t = min(max((a.start + b.start) // 2, 0), len(heading) - 1)
+            if not moving[t]:
+                continue
+            h = heading[t]
+            d = (b.position - a.position)[[0, 2]]
+            along = d[0] * np.sin(h) + d[1] * np.cos(h)
+            across = d[0] * np.cos(h) - d[1] * np.sin(h)
+            lengths.append(float(along))
+            widths.append(float(abs(across)))
+            if a.start > 0:
+                times.append((b.start - a.start) / m.fps)
+        for st in steps:
+            f = fd[st.foot]
+            heel = c.heel[st.foot][st.start:st.end]
+            if st.start > 0 and st.end < m.num_frames:
+                flats.append(float(heel.mean()))
+                stances.append((st.end - st.start) / m.fps)
+            mid = (st.start + st.end) // 2
+            if moving[mid]:
+                yaw = foot_yaw(rot[st.start:st.end, f.ankle], fwd_axis[st.foot]).mean()
+                dev = float(np.rad2deg(np.angle(np.exp(1j * (yaw - heading[mid])))))
+                toe_out[st.foot].append(dev if st.foot == "left" else -dev)
+            own = np.flatnonzero(np.isin(c.labels[st.start:st.end], FOOT_LABELS[st.foot]))
+            if len(own) and st.end < m.num_frames:
+                overlaps.append((st.end - st.start - 1 - own[-1]) / m.fps)
+    step_time, step_time_std = _mean_std(times, 0.55, 0.02)
+    stance, _ = _mean_std(stances, 1.2 * step_time)
+    rest = skel.rest_positions()
+    legs = [np.linalg.norm(rest[fd[s].tip] - rest[skel.chain(fd[s].ankle)[1]]) for s in SIDES]
+    return GaitStats(
+        *_mean_std(lengths, 0.7, 0.03), *_mean_std(widths, 0.12, 0.02), step_time,
+        step_time_std, stance / step_time, _mean_std(flats, 0.8)[0],
+        {s: _mean_std(toe_out[s], 0.0)[0] for s in SIDES}, _mean_std(overlaps, 0.0)[0],
+        _mean_std(speeds, 0.0)[0], float(max(legs)))
+
+
+def _fk(m) -> tuple[np.ndarray, np.ndarray]:
+    """World joint positions ``(T, J, 3)`` and rotations ``(T, J, 3, 3)`` of a motion."""
+    skel = m.skeleton
+    rot, trans = skel.local_transforms(torch.as_tensor(m.channels))
+    pos, wrot = skel.forward_kinematics(rot, trans)
+    return pos.numpy(), wrot.numpy()
