@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
-from ..motion.soles import flat_foot
+from ..motion.soles import flat_foot, sole
 from .phases import (
     BOTH_FLAT,
     LEFT_FLAT,
@@ -27,6 +27,8 @@ from .phases import (
 )
 
 SIDES = ("left", "right")
+SWING_BINS = 10
+SWING_PERCENTILE = 20.0
 FOOT_LABELS = {"left": (LEFT_FLAT, LEFT_TOE, BOTH_FLAT), "right": (RIGHT_FLAT, RIGHT_TOE,
                                                                     BOTH_FLAT)}
 
@@ -47,6 +49,9 @@ class GaitStats:
         overlap: how long (s) a foot's toe stays down after its own phase labels end.
         speed: mean forward speed of the root (m/s).
         leg_length: hip to sole, the longest distance a foot can be from the hip (m).
+        swing_height: ``(SWING_BINS,)`` how high a swinging foot's lowest sole point is
+            through its swing (toe off → heel strike, in equal bins of progress): a low
+            percentile over the takes' swings, metres above the take's floor.
     """
 
     step_length: float
@@ -61,9 +66,17 @@ class GaitStats:
     overlap: float
     speed: float
     leg_length: float
+    swing_height: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def swing_floor(self, progress: np.ndarray) -> np.ndarray:
+        """Least height (m) of a swinging foot at ``progress`` ``(N,)`` through its swing."""
+        if not self.swing_height:
+            return np.zeros_like(np.asarray(progress, float))
+        centres = (np.arange(len(self.swing_height)) + 0.5) / len(self.swing_height)
+        return np.interp(progress, centres, self.swing_height)
 
 
 def _mean_std(v: Sequence[float], default: float, default_std: float = 0.0
@@ -89,8 +102,21 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     skel = motions[0].skeleton
     fd = contacts[0].feet
     fwd_axis = {s: flat_foot(skel, fd[s]).forward for s in SIDES}
+    soles = {s: sole(skel, fd[s]) for s in SIDES}
+    swing: list[list[float]] = [[] for _ in range(SWING_BINS)]
     for m, c in zip(motions, contacts, strict=True):
         pos, rot = _fk(m)
+        for s in SIDES:
+            so = soles[s]
+            pts = pos[:, so.joints] + np.einsum("tpij,pj->tpi", rot[:, so.joints], so.local)
+            low = pts[..., 1].min(axis=1) - c.floor
+            own = sorted((st.start, st.end) for st in c.steps if st.foot == s)
+            for (_, e0), (s1, _) in zip(own[:-1], own[1:], strict=True):
+                if s1 - e0 < 2:
+                    continue
+                prog = (np.arange(e0, s1) - e0 + 0.5) / (s1 - e0)
+                for t, q in zip(range(e0, s1), prog, strict=True):
+                    swing[min(SWING_BINS - 1, int(q * SWING_BINS))].append(float(low[t]))
         root = pos[:, 0, [0, 2]]
         vel = np.gradient(root, axis=0) * m.fps
         speed = np.linalg.norm(vel, axis=1)
@@ -135,7 +161,8 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
         *_mean_std(lengths, 0.7, 0.03), *_mean_std(widths, 0.12, 0.02), step_time,
         step_time_std, stance / step_time, _mean_std(flats, 0.8)[0],
         {s: _mean_std(toe_out[s], 0.0)[0] for s in SIDES}, _mean_std(overlaps, 0.0)[0],
-        _mean_std(speeds, 0.0)[0], float(max(legs)))
+        _mean_std(speeds, 0.0)[0], float(max(legs)),
+        tuple(float(np.percentile(v, SWING_PERCENTILE)) if v else 0.0 for v in swing))
 
 
 def _fk(m) -> tuple[np.ndarray, np.ndarray]:

@@ -159,8 +159,12 @@ class FeatureSpec:
         return self.skeleton.forward_kinematics(rot, trans)[0]
 
     def decode(self, table: np.ndarray | torch.Tensor, fps: float, start: RootStart | None = None,
-               scale: float = 1.0, name: str = "") -> Motion:
-        """A :class:`Motion` from one table ``(T, D)`` (BVH channels, root Euler restored)."""
+               scale: float = 1.0, name: str = "", root_offset: np.ndarray | None = None
+               ) -> Motion:
+        """A :class:`Motion` from one table ``(T, D)`` (BVH channels, root Euler restored).
+
+        ``root_offset`` ``(T, 3)``: added to the integrated root path per frame — planar
+        ``x``, ``z`` (m) and heading (rad) — as refinement corrects it."""
         t = torch.as_tensor(np.asarray(table, dtype=np.float64))
         full = self.full(t).numpy()
         skel = self.skeleton
@@ -169,7 +173,12 @@ class FeatureSpec:
             if c >= 0:
                 ch[:, c] = full[:, i]
         root_pos, heading = self.root_path(t, fps, start)
-        root_pos = root_pos.numpy()
+        root_pos = root_pos.numpy().copy()
+        if root_offset is not None:
+            ro = np.asarray(root_offset, dtype=np.float64)
+            root_pos[:, 0] += ro[:, 0]
+            root_pos[:, 2] += ro[:, 1]
+            heading = heading + torch.as_tensor(ro[:, 2])
         for c, chan in enumerate(skel.channels):
             if chan.joint == 0 and chan.kind == "position":
                 ch[:, c] = root_pos[:, chan.axis]

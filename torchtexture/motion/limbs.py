@@ -48,23 +48,37 @@ class Limbs:
 
 
 def limb_kinematics(spec: FeatureSpec, limbs: Limbs, table: torch.Tensor, fps: float,
-                    start: RootStart | None = None, root_offset: torch.Tensor | None = None
+                    start: RootStart | None = None, root_offset: torch.Tensor | None = None,
+                    start_pose: torch.Tensor | None = None, path_table: torch.Tensor | None = None
                     ) -> tuple[torch.Tensor, torch.Tensor]:
     """World positions ``(..., T, L, 3)`` and rotations ``(..., T, L, 3, 3)`` of the limb
     joints from a DOF table ``(..., T, D)`` at ``fps``.
 
     Args:
-        root_offset: optional ``(..., T, 2)`` added to the root's integrated ``(x, z)`` (m).
+        root_offset: optional ``(..., T, 3)`` added to the root's integrated ``x``, ``z`` (m)
+            and heading (rad) per frame.
+        start_pose: optional ``(..., 3)`` per-take start ``(x, z, heading rad)`` of the root
+            path (instead of ``start``, for a batch whose takes start in different places).
+        path_table: optional table the root path is integrated from instead of ``table``
+            (e.g. ``table.detach()``, so that the path moves only through ``root_offset``).
 
     Same values as :meth:`FeatureSpec.positions` on those joints (tested).
     """
     skel = spec.skeleton
     full = spec.full(table)
-    root_pos, heading = spec.root_path(table, fps, start)
+    root_pos, heading = spec.root_path(table if path_table is None else path_table, fps, start)
+    if start_pose is not None:
+        sp = start_pose.to(full.dtype)
+        c, s_ = torch.cos(sp[..., 2:3]), torch.sin(sp[..., 2:3])  # (..., 1)
+        x, z = root_pos[..., 0], root_pos[..., 2]
+        root_pos = torch.stack([c * x + s_ * z + sp[..., 0:1], root_pos[..., 1],
+                                -s_ * x + c * z + sp[..., 1:2]], dim=-1)
+        heading = heading + sp[..., 2:3]
     if root_offset is not None:
         root_pos = root_pos + torch.stack(
             [root_offset[..., 0], torch.zeros_like(root_offset[..., 0]), root_offset[..., 1]],
             dim=-1)
+        heading = heading + root_offset[..., 2]
     rots, trans = [], []
     eye = torch.eye(3, dtype=full.dtype)
     for k, j in enumerate(limbs.joints):

@@ -41,7 +41,8 @@ def kernel_log_weights(query: torch.Tensor, data_t: torch.Tensor, bias: torch.Te
 
 
 def draw_categorical(log_w: torch.Tensor, generator: torch.Generator | None = None,
-                     exclude: torch.Tensor | None = None) -> torch.Tensor:
+                     exclude: torch.Tensor | None = None, u: torch.Tensor | None = None
+                     ) -> torch.Tensor:
     """One index per row with probability ∝ ``exp(log_w)``, by inverse CDF.
 
     Args:
@@ -49,6 +50,7 @@ def draw_categorical(log_w: torch.Tensor, generator: torch.Generator | None = No
         generator: source of randomness.
         exclude: optional ``(..., M)`` bool, points that must never be drawn (every row needs
             one point that is not excluded).
+        u: optional ``(...)`` uniform numbers in ``[0, 1)`` to use instead of drawing them.
 
     Returns:
         ``(...)`` int64 indices into ``M``.
@@ -64,8 +66,11 @@ def draw_categorical(log_w: torch.Tensor, generator: torch.Generator | None = No
     if exclude is not None:
         w = w.masked_fill_(exclude, 0.0)
     cdf = torch.cumsum(w, dim=-1)
-    u = torch.rand(*log_w.shape[:-1], 1, generator=generator, dtype=cdf.dtype,
-                   device=cdf.device)
+    if u is None:
+        u = torch.rand(*log_w.shape[:-1], 1, generator=generator, dtype=cdf.dtype,
+                       device=cdf.device)
+    else:
+        u = u.to(cdf.dtype).unsqueeze(-1)
     idx = torch.searchsorted(cdf, u * cdf[..., -1:], right=True).squeeze(-1)
     return idx.clamp_(max=log_w.shape[-1] - 1)
 

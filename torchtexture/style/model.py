@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -17,12 +18,16 @@ import numpy as np
 import torch
 
 from ..analysis.bands import DEFAULT_WAVELET, decompose, max_bands
+from ..analysis.gait import GaitStats
 from ..analysis.phases import PHASE_NAMES, ContactParams, detect_contacts, label_segments
 from ..errors import ContactError, StyleModelError
 from ..motion.features import ROOT_DERIVED, FeatureSpec
 from ..motion.motion import Motion
 from .phase_model import PhaseModel
-from .sampler import SamplerTables, build_tables, conditioning_levels, sample_bands
+from .plan import FootPlan
+from .refine import RefineParams, RefineProblem
+from .sampler import SamplerTables, build_tables, conditioning_levels
+from .synthesis import Synthesis, build_plan, model_gait, refine_problem, synthesize
 
 FORMAT = "torchtexture.StyleModel"
 FORMAT_VERSION = 1
@@ -182,6 +187,7 @@ class StyleModel:
         extra = 0 if self.progress_bandwidth is None else 1
         self.levels_ = conditioning_levels(self.spec_.dof_joints, root_rot, skel.parents,
                                            all_x.sum(0).numpy(), self.max_dims - 1 - N - extra)
+        self.__dict__.pop("_derived", None)
         self.tables_: SamplerTables = build_tables(
             self.band_takes_, self.labels_, self.levels_, N, sigma,
             self.phase_model_.labels, self.progress_bandwidth, self.kernel, self.shrinkage,
@@ -191,32 +197,94 @@ class StyleModel:
     def sample_tables(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
                       seed: int | torch.Generator = 0, progress: bool = False
                       ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Sampled DOF tables and the phase timeline they were drawn in.
+        """Sampled DOF tables and the phase timeline they were drawn in (raw, no plan).
 
         Returns:
             bands ``(n, K, T, D)`` (sum over ``K`` = DOF table) and phases ``(n, T)``.
         """
-        self._require_fitted()
-        T = self._frames(seconds, frames)
-        if not isinstance(n, int) or n < 1:
-            raise StyleModelError(f"n must be a whole number ≥ 1, got {n!r}")
-        gen = seed if isinstance(seed, torch.Generator) else torch.Generator().manual_seed(
-            int(seed))
-        check_size(n, T, self.bands, self.spec_.num_dofs)
-        phases, prog = self.phase_model_.timeline(n, T, gen)
-        bands = sample_bands(self.tables_, phases, gen, progress=progress,
-                             timeline_progress=prog)
-        return bands, phases
+        syn = self.synthesize(n, seconds, frames, seed, progress=progress)
+        return syn.raw_bands, syn.phases
 
     def sample(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
-               seed: int | torch.Generator = 0, progress: bool = False) -> list[Motion]:
+               seed: int | torch.Generator = 0, progress: bool = False,
+               plan: FootPlan | Sequence[FootPlan] | None = None, refine: bool = False,
+               refine_params: RefineParams | None = None, first_index: int = 0
+               ) -> list[Motion]:
         """``n`` new takes of ``seconds`` (default 10) or ``frames`` frames each.
 
-        Same seed, same output, bit for bit; different seeds give different walks. Each take
-        starts at the origin heading along +Z.
+        Args:
+            seed: character ``i`` draws from its own stream, seeded by ``(seed, first_index +
+                i)``: the same seed gives the same walks bit for bit, and a character does not
+                depend on how many were drawn with it.
+            plan: a :class:`FootPlan` for every character or one per character: it fixes the
+                phase timeline, the root path and, with ``refine``, where the feet land.
+            refine: run the §3.2.2 refinement (default plan: each sample's own timeline,
+                its feet pinned to the floor where it put them). Footfalls that miss their
+                targets by more than ``refine_params.miss`` are reported with a warning;
+                :meth:`synthesize` returns the full report.
+            first_index: index of the first character (to regenerate character ``k`` of a
+                crowd alone: ``sample(1, seed=seed, first_index=k)``).
+
+        Each take without a plan starts at the origin heading along +Z.
         """
-        bands, _ = self.sample_tables(n, seconds, frames, seed, progress)
-        return self.to_motions(bands, prefix=f"sample_{seed if isinstance(seed, int) else 'g'}")
+        syn = self.synthesize(n, seconds, frames, seed, plan, refine, refine_params, progress,
+                              first_index)
+        if syn.refinement is not None:
+            missed = [(b, f) for b, ff in enumerate(syn.refinement.missed()) for f in ff]
+            if missed:
+                warnings.warn(
+                    f"{len(missed)} footfall(s) missed their targets: " + "; ".join(
+                        f"character {first_index + b} footfall {f.index} ({f.foot}, frames "
+                        f"{f.start}..{f.end}) by {f.max_mm:.1f} mm" for b, f in missed[:10]),
+                    stacklevel=2)
+        return syn.motions
+
+    def synthesize(self, n: int = 1, seconds: float | None = None, frames: int | None = None,
+                   seed: int | torch.Generator = 0,
+                   plan: FootPlan | Sequence[FootPlan] | None = None, refine: bool = False,
+                   refine_params: RefineParams | None = None, progress: bool = False,
+                   first_index: int = 0, log=None) -> Synthesis:
+        """Like :meth:`sample`, returning the whole :class:`Synthesis`: raw and refined takes,
+        bands, timeline, plans and the refinement report (per footfall errors, per-step
+        terms in ``refinement.history``; ``log`` is called with each step's terms)."""
+        self._require_fitted()
+        if not isinstance(n, int) or isinstance(n, bool) or n < 1:
+            raise StyleModelError(f"n must be a whole number ≥ 1, got {n!r}")
+        if not isinstance(first_index, int) or first_index < 0:
+            raise StyleModelError(f"first_index must be a whole number ≥ 0, got {first_index!r}")
+        T = None if plan is not None and seconds is None and frames is None else \
+            self._frames(seconds, frames)
+        check_size(n, T or (plan.frames if isinstance(plan, FootPlan) else
+                            (plan[0].frames if plan else 1)), self.bands, self.spec_.num_dofs)
+        return synthesize(self, n, T, seed, plan, refine, refine_params, progress,
+                          first_index, log)
+
+    def plan(self, kind: str = "straight", steps: int | None = None, seed: int = 0,
+             **options) -> FootPlan:
+        """A foot plan in this style: ``"straight"``, ``"circle"`` (``radius=``) or
+        ``"in-place"``; ``steps`` footfalls (default 12); step length, width and cadence
+        default to the style's own, drawn per step from its spread with ``seed``."""
+        self._require_fitted()
+        return build_plan(self, kind, steps, seed, **options)
+
+    @property
+    def gait_(self) -> GaitStats:
+        """Gait statistics of the fitted takes (step length, width, time, ...)."""
+        self._require_fitted()
+        cache = self.__dict__.setdefault("_derived", {})
+        if "gait" not in cache:
+            cache["gait"] = model_gait(self)
+        return cache["gait"]
+
+    def refine_problem(self, window: int = 4) -> RefineProblem:
+        """The refinement tables (feet, DOF groups, soft-term densities with a ±``window``
+        frame window), built once per window and kept with the model."""
+        self._require_fitted()
+        cache = self.__dict__.setdefault("_derived", {})
+        key = ("refine", int(window))
+        if key not in cache:
+            cache[key] = refine_problem(self, window)
+        return cache[key]
 
     def to_motions(self, bands: torch.Tensor, prefix: str = "sample") -> list[Motion]:
         """Motions from sampled bands ``(n, K, T, D)`` (or tables ``(n, T, D)``)."""

@@ -267,7 +267,8 @@ def build_tables(band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.nd
                          progress_bandwidth is not None)
 
 
-def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.Generator,
+def sample_bands(tables: SamplerTables, phases: torch.Tensor,
+                 generator: torch.Generator | Sequence[torch.Generator],
                  progress: bool = False, timeline_progress: torch.Tensor | None = None
                  ) -> torch.Tensor:
     """Draw band values for every character, frame, band and DOF.
@@ -275,7 +276,9 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.G
     Args:
         tables: from :func:`build_tables`.
         phases: ``(B, T)`` phase label of every frame of every character.
-        generator: source of all randomness.
+        generator: source of all randomness: one generator shared by all characters, or one
+            per character — then each character's draws come from its own stream (drawn up
+            front), so a character's walk does not depend on the others in the batch.
         progress: show a progress bar over frames.
         timeline_progress: ``(B, T)`` progress through the phase of every frame (from
             :meth:`PhaseModel.timeline`); default: from ``phases``, each run taken as complete.
@@ -295,12 +298,13 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.G
         timeline_progress = torch.as_tensor(np.stack([phase_progress(r) for r in phases.numpy()]))
     prog = timeline_progress.to(dtype)  # (B, T)
     hist = torch.zeros(T, B, K, D, dtype=dtype)
+    own = None if isinstance(generator, torch.Generator) else _own_draws(tables, T, generator)
     for t in tqdm(range(T), desc="sampling", unit="frame", disable=not progress, leave=False):
         n_av = min(t, N)
         cur = hist[t]  # (B, K, D)
         past = hist[max(0, t - N): t].flip(0)  # (n_av, B, K, D), most recent first
         groups = [(p, torch.nonzero(ph[:, t] == p).flatten()) for p in torch.unique(ph[:, t])]
-        for lt in tables.levels:
+        for li, lt in enumerate(tables.levels):
             dofs, par = lt.level.dofs, lt.level.parents
             S, P = par.shape
             G = K * S
@@ -318,10 +322,27 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor, generator: torch.G
                 else:
                     data, bias, offset = lt.data_w[p][n_av], lt.bias[p][n_av], lt.offset[p][n_av]
                 log_w = kernel_log_weights(c_w[:, bsel], data, bias)
-                idx = draw_categorical(log_w, generator)  # (G, b)
-                centre = torch.gather(offset, 1, idx) + mean_c[:, bsel]
-                noise = torch.randn(centre.shape, generator=generator, dtype=dtype)
+                if own is None:
+                    idx = draw_categorical(log_w, generator)  # (G, b)
+                    centre = torch.gather(offset, 1, idx) + mean_c[:, bsel]
+                    noise = torch.randn(centre.shape, generator=generator, dtype=dtype)
+                else:
+                    idx = draw_categorical(log_w, u=own[0][li][bsel, t].T)
+                    centre = torch.gather(offset, 1, idx) + mean_c[:, bsel]
+                    noise = own[1][li][bsel, t].T
                 val = (centre + noise * lt.sd[n_av][:, None]).T.reshape(-1, K, S)
                 cur[bsel.unsqueeze(-1).unsqueeze(-1), torch.arange(K).view(1, K, 1),
                     dofs.view(1, 1, S)] = val
     return hist.permute(1, 2, 0, 3).contiguous()
+
+
+def _own_draws(tables: SamplerTables, T: int, generators: Sequence[torch.Generator]
+               ) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
+    """Per level, the uniform and normal numbers ``(B, T, G_l)`` of every character, each
+    drawn from that character's own generator."""
+    sizes = [tables.bands * len(lt.level.dofs) for lt in tables.levels]
+    total = sum(sizes)
+    u = torch.stack([torch.rand(T, total, generator=g, dtype=tables.dtype) for g in generators])
+    n = torch.stack([torch.randn(T, total, generator=g, dtype=tables.dtype)
+                     for g in generators])
+    return list(torch.split(u, sizes, dim=-1)), list(torch.split(n, sizes, dim=-1))

@@ -162,7 +162,11 @@ def _chunk_log_prob(q: torch.Tensor, data: torch.Tensor, half: torch.Tensor) -> 
     """``log Σ_i exp(−½‖q − y_i‖²)`` for whitened queries ``(G, Q, F)`` and data
     ``(G, M, F)``: ``(G, Q)``."""
     w = torch.baddbmm(-half.unsqueeze(1), q, data.transpose(1, 2))  # q·y − ½‖y‖²
-    return torch.logsumexp(w, dim=-1) - 0.5 * (q**2).sum(-1)
+    top = w.detach().amax(dim=-1, keepdim=True)
+    # weights below e^-80 of the nearest kernel are raised to e^-80: exp stays off the CPU's
+    # very slow denormal path (as in the sampler's draws); the sum changes by < M·e^-80
+    lse = top.squeeze(-1) + torch.log((w - top).clamp(min=-80.0).exp().sum(-1))
+    return lse - 0.5 * (q**2).sum(-1)
 
 
 def _features(bands: torch.Tensor, dofs: torch.Tensor, parents: torch.Tensor, W: int,

@@ -1,0 +1,465 @@
+"""§3.2.2 refinement: one Adam loop on the style log-likelihood and the foot constraints.
+
+The variables are corrections to the sampled band values of the DOFs that carry the feet
+(the root's and both legs'), in units of each band's spread, plus a per-frame correction of
+the root's planar position and heading. The root path integrates velocities and yaw rate, so
+a plant at frame ``t`` would depend on every earlier frame; instead the feet move the path
+only through the per-frame correction (gradients stay local), while the velocities keep the
+style's own values under the soft term. One objective, for every character at once::
+
+    loss = soft · (−mean log-likelihood of every DOF's band windows)           (the style)
+         + hard(i) · (plant + floor + clearance)                                (the feet)
+         + smooth · ‖second difference of the corrections‖² + path · ‖root − plan path‖²
+
+*plant*: every sole point a footfall stands on — all of them while the heel is down, the toe
+box's while it is up — at its planned place on the floor (:mod:`~torchtexture.motion.soles`:
+the corners of the MuJoCo humanoid's foot boxes, so what is pinned is what the check
+measures). *floor*: no sole point below the floor at any frame. *clearance*: a foot that is
+not down stays ``approach_height`` above the floor on the frames next to its footfalls and
+``clearance`` above it further away. The hard weight grows geometrically over the first part
+of the loop while the step size decays; a character stops moving when its feet are within
+``tolerance`` of every target. Then a last pass, as the paper's, moves only the free leg and
+the upper body (soft term, floor and clearance): the root and a planted leg are frozen
+wherever a foot is down, so planted feet stay where the main loop put them.
+
+Everything is batched over characters × bands × DOFs × frames; the kernel sums of the soft
+term are exact and chunked (:mod:`~torchtexture.style.window_density`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from ..motion.features import FeatureSpec
+from ..motion.limbs import Limbs, limb_kinematics
+from ..motion.soles import FlatFoot, Sole
+from .plan import SIDES, FootPlan
+from .window_density import WindowDensity
+
+
+@dataclass(frozen=True)
+class RefineParams:
+    """Weights and schedule of the refinement (lengths in metres).
+
+    Attributes:
+        iterations: most Adam steps of the main loop.
+        min_iterations: steps before a character may stop.
+        final_iterations: steps of the last pass (free leg and upper body).
+        lr: first Adam step, in band-std units (the root offset: in units of 5 cm);
+            lr_end: the last.
+        soft, smooth, path: weights of the style, smoothness and root-path terms.
+        hard: (first, last) weight of the plant, floor and clearance terms.
+        ramp: fraction of ``iterations`` over which the hard weight grows.
+        soft_frames: fraction of frames the soft term scores per step (a fresh random subset
+            each step; 1.0 scores all).
+        sole_lift: planted sole points stand this high above the floor.
+        approach_height: a free foot's lowest point on the frames next to its footfalls.
+        clearance, clearance_frames: a free foot further than ``clearance_frames`` from its
+            footfalls stays this high.
+        tolerance: a character is done when every pinned point is this close to its target
+            and no sole point is below the floor by more than this.
+        miss: a footfall whose worst pinned point is further than this is reported missed.
+        window: frames either side in the soft term's densities (paper: 8).
+    """
+
+    iterations: int = 300
+    min_iterations: int = 60
+    final_iterations: int = 40
+    lr: float = 0.05
+    lr_end: float = 0.002
+    soft: float = 1.0
+    hard: tuple[float, float] = (10.0, 3000.0)
+    ramp: float = 0.4
+    smooth: float = 1.0
+    path: float = 1.0
+    soft_frames: float = 0.5
+    sole_lift: float = 0.001
+    approach_height: float = 0.008
+    clearance: float = 0.015
+    clearance_frames: int = 3
+    tolerance: float = 0.0005
+    miss: float = 0.005
+    window: int = 4
+
+
+@dataclass(frozen=True)
+class FootfallFit:
+    """How well one footfall was met: errors of its pinned sole points (mm)."""
+
+    index: int
+    foot: str
+    start: int
+    end: int
+    mean_mm: float
+    max_mm: float
+    missed: bool
+
+
+@dataclass
+class RefineResult:
+    """What refinement returns.
+
+    Attributes:
+        bands: ``(B, K, T, D)`` refined band values.
+        root_offset: ``(B, T, 3)`` root correction added to the integrated path: ``x``, ``z``
+            (m) and heading (rad).
+        iterations: ``(B,)`` main-loop steps each character took.
+        converged: ``(B,)`` bool, met ``tolerance`` before ``iterations`` ran out.
+        footfalls: per character, one :class:`FootfallFit` per footfall.
+        history: per step of both loops, the mean of every term over the characters.
+        seconds: wall time.
+    """
+
+    bands: torch.Tensor
+    root_offset: torch.Tensor
+    iterations: np.ndarray
+    converged: np.ndarray
+    footfalls: list[list[FootfallFit]]
+    history: list[dict] = field(default_factory=list)
+    seconds: float = 0.0
+
+    def missed(self) -> list[list[FootfallFit]]:
+        """Per character, the footfalls that missed their targets by more than ``miss``."""
+        return [[f for f in ff if f.missed] for ff in self.footfalls]
+
+    def summary(self) -> str:
+        """One line per character: iterations, worst footfall, and any misses."""
+        lines = []
+        for b, ff in enumerate(self.footfalls):
+            worst = max((f.max_mm for f in ff), default=0.0)
+            mean = float(np.mean([f.mean_mm for f in ff])) if ff else 0.0
+            miss = [f for f in ff if f.missed]
+            text = (f"character {b}: {int(self.iterations[b])} iterations, {len(ff)} footfalls, "
+                    f"planted-foot error mean {mean:.2f} mm, worst {worst:.2f} mm")
+            if miss:
+                text += "; missed: " + ", ".join(
+                    f"#{f.index} {f.foot} frames {f.start}..{f.end} by {f.max_mm:.1f} mm"
+                    for f in miss)
+            lines.append(text)
+        return "\n".join(lines)
+
+
+@dataclass(frozen=True)
+class FootGeometry:
+    """The feet of one skeleton for refinement: its limbs and each foot's sole."""
+
+    limbs: Limbs
+    soles: dict[str, Sole]
+    flat: dict[str, FlatFoot]
+
+    def sole_points(self, pos: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
+        """World sole points ``(..., T, 2, P, 3)`` (left, right) from limb FK outputs
+        ``(..., T, L, 3)`` and ``(..., T, L, 3, 3)``."""
+        where = {j: k for k, j in enumerate(self.limbs.joints)}
+        out = []
+        for s in SIDES:
+            so = self.soles[s]
+            idx = torch.as_tensor([where[int(j)] for j in so.joints])
+            local = torch.as_tensor(so.local, dtype=pos.dtype)
+            p = pos.index_select(-2, idx) + (rot.index_select(-3, idx) @ local[..., None])[..., 0]
+            out.append(p)
+        return torch.stack(out, dim=-3)
+
+
+@dataclass(frozen=True)
+class Targets:
+    """Per character the plan as tensors: ``target`` ``(B, T, 2, P, 3)`` sole point
+    positions, ``pin`` ``(B, T, 2, P)`` which are pinned, ``low`` ``(B, T, 2)`` the least
+    height of each foot's sole points, ``planted`` ``(B, T, 2)`` bool, ``path`` ``(B, T, 3)``
+    or ``None`` and ``has_path`` ``(B,)``; ``footfall`` ``(B, T, 2)`` footfall index or -1."""
+
+    target: torch.Tensor
+    pin: torch.Tensor
+    low: torch.Tensor
+    planted: torch.Tensor
+    path: torch.Tensor
+    has_path: torch.Tensor
+    footfall: torch.Tensor
+
+
+def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefineParams,
+                 dtype: torch.dtype = torch.float32) -> Targets:
+    """Sole point targets, pins and least heights of every character's plan."""
+    B, T = len(plans), plans[0].frames
+    P = geom.soles["left"].local.shape[0]
+    target = np.zeros((B, T, 2, P, 3))
+    pin = np.zeros((B, T, 2, P), bool)
+    low = np.zeros((B, T, 2))
+    planted = np.zeros((B, T, 2), bool)
+    footfall = np.full((B, T, 2), -1, dtype=np.int64)
+    path = np.zeros((B, T, 3))
+    has_path = np.zeros(B, bool)
+    for b, plan in enumerate(plans):
+        if plan.frames != T:
+            raise ValueError("every plan of one refinement must have the same number of frames")
+        low[b] = plan.floor + params.clearance
+        if plan.path is not None:
+            path[b] = plan.path
+            has_path[b] = True
+        for i, s in enumerate(SIDES):
+            near = np.zeros(T, bool)
+            adjacent = np.zeros(T, bool)
+            ball = geom.soles[s].ball
+            for k, f in enumerate(plan.footfalls):
+                if f.foot != s:
+                    continue
+                a, e = f.start, f.end
+                c, sn = math.cos(f.heading), math.sin(f.heading)
+                off = geom.flat[s].offsets  # (P, 2) lateral, forward
+                xz = np.stack([f.position[0] + c * off[:, 0] + sn * off[:, 1],
+                               f.position[1] - sn * off[:, 0] + c * off[:, 1]], axis=1)
+                y = plan.floor + params.sole_lift + geom.flat[s].heights
+                target[b, a:e, i] = np.stack([xz[:, 0], y, xz[:, 1]], axis=1)
+                pin[b, a:f.heel_off, i] = True
+                pin[b, f.heel_off:e, i] = ball
+                planted[b, a:e, i] = True
+                footfall[b, a:e, i] = k
+                m = params.clearance_frames
+                near[max(0, a - m):min(T, e + m)] = True
+                adjacent[max(0, a - 1):a] = True
+                adjacent[e:min(T, e + 1)] = True
+            low[b, near, i] = plan.floor
+            low[b, adjacent, i] = plan.floor + params.approach_height
+            low[b, planted[b, :, i], i] = plan.floor
+    def t(x: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(x, dtype=dtype)
+
+    return Targets(t(target), torch.as_tensor(pin), t(low), torch.as_tensor(planted), t(path),
+                   torch.as_tensor(has_path), torch.as_tensor(footfall))
+
+
+@dataclass(frozen=True)
+class RefineProblem:
+    """Everything one refinement needs besides the samples.
+
+    Attributes:
+        spec: the DOF table layout (FK through it).
+        fps: frame rate.
+        geom: the feet.
+        lower: DOF columns of the root and legs (moved by the main loop), ``(S_l,)``.
+        upper: the other modelled DOF columns (moved by the last pass only), ``(S_u,)``.
+        leg_of: ``(D,)`` 0 = left leg, 1 = right leg, -1 = root or upper body.
+        root_dofs: ``(D,)`` bool, the root's DOFs.
+        band_std: ``(K, D)`` spread of every band of every DOF in the data (variable units).
+        density_lower, density_all: soft-term densities of the lower DOFs / of all DOFs.
+        phase_labels: labels of the densities' phase slots.
+    """
+
+    spec: FeatureSpec
+    fps: float
+    geom: FootGeometry
+    lower: torch.Tensor
+    upper: torch.Tensor
+    leg_of: torch.Tensor
+    root_dofs: torch.Tensor
+    band_std: torch.Tensor
+    density_lower: WindowDensity
+    density_all: WindowDensity
+    phase_labels: torch.Tensor
+
+
+def _slots(phases: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    lut = torch.full((int(max(int(labels.max()), int(phases.max()))) + 1,), 0, dtype=torch.int64)
+    lut[labels] = torch.arange(len(labels))
+    return lut[phases]
+
+
+def _second_diff(x: torch.Tensor, dim: int) -> torch.Tensor:
+    n = x.shape[dim]
+    if n < 3:
+        return x.new_zeros(())
+    a, b, c = x.narrow(dim, 0, n - 2), x.narrow(dim, 1, n - 2), x.narrow(dim, 2, n - 2)
+    return (a - 2 * b + c).pow(2)
+
+
+def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan],
+           phases: torch.Tensor, progress: torch.Tensor, params: RefineParams | None = None,
+           generators: Sequence[torch.Generator] | None = None, show_progress: bool = False,
+           log: Callable[[dict], None] | None = None, starts: torch.Tensor | None = None
+           ) -> RefineResult:
+    """Refine sampled bands so the feet follow ``plans`` while the style holds.
+
+    Args:
+        problem: the model's refinement tables (:meth:`StyleModel.refine_problem`).
+        bands: ``(B, K, T, D)`` sampled band values.
+        plans: one :class:`FootPlan` per character, each of ``T`` frames.
+        phases: ``(B, T)`` phase labels the samples were drawn in; progress: ``(B, T)``.
+        params: weights and schedule.
+        generators: one per character, for the soft term's random frame subsets (default:
+            seeded by the character's index).
+        show_progress: a tqdm bar over steps with the current terms.
+        log: called with every step's terms.
+        starts: ``(B, 3)`` where each root path starts (``x``, ``z``, heading rad).
+
+    Returns:
+        :class:`RefineResult`; the characters are independent of each other (a character's
+        result does not depend on the others in the batch).
+    """
+    import time
+
+    t0 = time.perf_counter()
+    p = params or RefineParams()
+    B, K, T, D = bands.shape
+    if len(plans) != B:
+        raise ValueError(f"{len(plans)} plans for {B} characters")
+    dtype = torch.float32
+    prob = problem
+    raw = bands.to(dtype)
+    tg = plan_targets(plans, prob.geom, p, dtype)
+    slot = _slots(phases, prob.phase_labels)
+    prog = progress.to(dtype)
+    gens = list(generators) if generators is not None else \
+        [torch.Generator().manual_seed(b) for b in range(B)]
+    lower, upper = prob.lower, prob.upper
+    std = prob.band_std.to(dtype)
+    z_low = torch.zeros(B, K, T, len(lower), dtype=dtype, requires_grad=True)
+    z_up = torch.zeros(B, K, T, len(upper), dtype=dtype, requires_grad=True)
+    off = torch.zeros(B, T, 3, dtype=dtype, requires_grad=True)
+    OFF_UNIT = 0.05  # m and rad
+    start_pose = None if starts is None else starts.to(dtype)
+    floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
+    history: list[dict] = []
+
+    def assemble() -> tuple[torch.Tensor, torch.Tensor]:
+        x = raw.clone()
+        x[..., lower] = raw[..., lower] + z_low * std[:, lower].view(1, K, 1, -1)
+        x[..., upper] = raw[..., upper] + z_up * std[:, upper].view(1, K, 1, -1)
+        return x, off * OFF_UNIT
+
+    def frames_subset() -> torch.Tensor:
+        if p.soft_frames >= 1.0:
+            return torch.ones(B, T, dtype=torch.bool)
+        return torch.stack([torch.rand(T, generator=g) < p.soft_frames for g in gens])
+
+    def terms(x: torch.Tensor, o: torch.Tensor, density: WindowDensity,
+              use: torch.Tensor) -> dict[str, torch.Tensor]:
+        table = x.sum(1)
+        pos, rot = limb_kinematics(prob.spec, prob.geom.limbs, table, prob.fps, root_offset=o,
+                                   start_pose=start_pose, path_table=table.detach())
+        pts = prob.geom.sole_points(pos, rot)  # (B, T, 2, P, 3)
+        err = (pts - tg.target).pow(2).sum(-1)  # (B, T, 2, P)
+        pin = tg.pin.to(dtype)
+        n_pin = pin.sum((1, 2, 3)).clamp(min=1.0)
+        plant = (err * pin).sum((1, 2, 3)) / n_pin / 0.01**2
+        y = pts[..., 1]
+        floor_v = torch.relu(tg.low.unsqueeze(-1) - y)  # (B, T, 2, P)
+        below = torch.relu(floors.view(B, 1, 1, 1) - y)
+        floor = floor_v.pow(2).mean((1, 2, 3)) / 0.01**2
+        soft = -density.log_prob(x, slot, prog, use)
+        smooth = (_second_diff(z_low, 2).mean((1, 2, 3)) +
+                  _second_diff(z_up, 2).mean((1, 2, 3)) +
+                  _second_diff(off, 1).mean((1, 2)) * (OFF_UNIT / 0.01) ** 2)
+        root_xz = pos[..., 0, :][..., [0, 2]]
+        path_err = ((root_xz - tg.path[..., :2]).pow(2).sum(-1).mean(-1) / 0.1**2
+                    * tg.has_path.to(dtype))
+        with torch.no_grad():
+            pin_err = torch.where(tg.pin, err.sqrt(), torch.zeros_like(err)).amax((1, 2, 3))
+            below_max = below.amax((1, 2, 3))
+        return {"soft": soft, "plant": plant, "floor": floor, "smooth": smooth,
+                "path": path_err, "pin_max": pin_err, "below_max": below_max, "err": err}
+
+    def record(stage: str, i: int, tm: dict, w_hard: float) -> dict:
+        row = {"stage": stage, "iteration": i, "hard_weight": w_hard}
+        for k in ("soft", "plant", "floor", "smooth", "path"):
+            row[k] = float(tm[k].detach().mean())
+        row["pin_max_mm"] = 1e3 * float(tm["pin_max"].max())
+        row["below_max_mm"] = 1e3 * float(tm["below_max"].max())
+        history.append(row)
+        if log is not None:
+            log(row)
+        return row
+
+    # ----------------------------------------------------------------- main loop
+    opt = torch.optim.Adam([z_low, off], lr=p.lr)
+    active = torch.ones(B, dtype=torch.bool)
+    iters = np.zeros(B, dtype=np.int64)
+    converged = np.zeros(B, dtype=bool)
+    n_ramp = max(1, int(p.ramp * p.iterations))
+    frozen_z, frozen_o = z_low.detach().clone(), off.detach().clone()
+    bar = tqdm(total=p.iterations + p.final_iterations, desc="refining", unit="step",
+               disable=not show_progress, leave=False)
+    for i in range(p.iterations):
+        frac = min(1.0, i / n_ramp)
+        w_hard = p.hard[0] * (p.hard[1] / p.hard[0]) ** frac
+        lr = p.lr * (p.lr_end / p.lr) ** (i / max(1, p.iterations - 1))
+        for group in opt.param_groups:
+            group["lr"] = lr
+        x, o = assemble()
+        tm = terms(x, o, prob.density_lower, frames_subset())
+        per_char = (p.soft * tm["soft"] + w_hard * (tm["plant"] + tm["floor"]) +
+                    p.smooth * tm["smooth"] + p.path * tm["path"])
+        opt.zero_grad(set_to_none=True)
+        (per_char * active.to(dtype)).sum().backward()
+        with torch.no_grad():
+            mask = active.to(dtype)
+            z_low.grad *= mask.view(B, 1, 1, 1)
+            off.grad *= mask.view(B, 1, 1)
+        opt.step()
+        with torch.no_grad():  # a stopped character keeps its values (Adam has momentum)
+            still = ~active
+            z_low[still] = frozen_z[still]
+            off[still] = frozen_o[still]
+            frozen_z[active] = z_low[active]
+            frozen_o[active] = off[active]
+        iters[active.numpy()] += 1
+        row = record("main", i, tm, w_hard)
+        bar.update(1)
+        bar.set_postfix(pin=f"{row['pin_max_mm']:.2f}mm", soft=f"{row['soft']:.1f}")
+        if i + 1 >= p.min_iterations and frac >= 1.0:
+            done = ((tm["pin_max"] < p.tolerance) & (tm["below_max"] < p.tolerance)).numpy()
+            converged |= done & active.numpy()
+            active &= ~torch.as_tensor(done)
+            if not bool(active.any()):
+                break
+
+    # ----------------------------------------------------------------- last pass
+    legs = prob.leg_of.clone()
+    planted = tg.planted  # (B, T, 2)
+    low_leg = legs[lower]
+    free_low = torch.ones(B, T, len(lower), dtype=dtype)
+    for i_leg in (0, 1):
+        cols = (low_leg == i_leg)
+        free_low[:, :, cols] = (~planted[:, :, i_leg]).to(dtype).unsqueeze(-1)
+    free_low[:, :, prob.root_dofs[lower]] = 0.0
+    free_low = free_low.unsqueeze(1)  # (B, 1, T, S_l)
+    w_hard = p.hard[1]
+    if p.final_iterations > 0:
+        opt2 = torch.optim.Adam([z_low, z_up], lr=p.lr * 0.5)
+        for i in range(p.final_iterations):
+            x, o = assemble()
+            tm = terms(x, o, prob.density_all, frames_subset())
+            per_char = (p.soft * tm["soft"] + w_hard * (tm["floor"] + tm["plant"]) +
+                        p.smooth * tm["smooth"])
+            opt2.zero_grad(set_to_none=True)
+            per_char.sum().backward()
+            with torch.no_grad():
+                z_low.grad *= free_low
+            opt2.step()
+            record("final", i, tm, w_hard)
+            bar.update(1)
+    bar.close()
+
+    with torch.no_grad():
+        x, o = assemble()
+        tm = terms(x, o, prob.density_all, torch.ones(B, T, dtype=torch.bool))
+        err = tm["err"].sqrt()  # (B, T, 2, P)
+        fits = []
+        for b, plan in enumerate(plans):
+            out = []
+            for k, f in enumerate(plan.footfalls):
+                i_side = SIDES.index(f.foot)
+                sel = tg.pin[b, f.start:f.end, i_side]  # (n, P)
+                e = err[b, f.start:f.end, i_side][sel]
+                mean = 1e3 * float(e.mean()) if e.numel() else 0.0
+                worst = 1e3 * float(e.max()) if e.numel() else 0.0
+                out.append(FootfallFit(k, f.foot, f.start, f.end, mean, worst,
+                                       worst > 1e3 * p.miss))
+            fits.append(out)
+    return RefineResult(x.detach(), o.detach(), iters, converged, fits, history,
+                        time.perf_counter() - t0)
