@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -31,25 +32,62 @@ KNOWN_SCALES = {
 _TYPICAL_LEG_M = 0.95  # hip-to-toe length of an adult, used to guess the unit
 
 
-class _Lines:
-    """Line cursor that remembers line numbers for error messages."""
+_EOL = re.compile(rb"\r\n|\r|\n")  # line ends: LF, CRLF or a lone CR (old Mac exporters)
+_COUNT = re.compile(r"[0-9]{1,12}")  # a frame or channel count: ASCII digits, not absurdly long
+_BOM = b"\xef\xbb\xbf"
+MIN_FRAME_TIME = 1e-5  # s (100 kHz): anything shorter is a damaged header
+MAX_FRAME_TIME = 3600.0  # s
 
-    def __init__(self, path: str, text: str) -> None:
+
+class _Lines:
+    """Line cursor over the file's bytes that remembers line numbers for error messages.
+
+    Lines are cut lazily (no list of every line is held) at LF, CRLF or CR only, so line
+    numbers are those an editor shows; each line is decoded as UTF-8, else Latin-1.
+    """
+
+    def __init__(self, path: str, data: bytes) -> None:
         self.path = path
-        self.lines = text.splitlines()
-        self.i = 0
+        self.data = data[len(_BOM):] if data.startswith(_BOM) else data
+        self.pos = 0  # byte offset of the next line
+        self.i = 0  # 1-based number of the line last returned
 
     def error(self, msg: str, line: int | None = None) -> BVHError:
         return BVHError(self.path, self.i if line is None else line, msg)
 
+    def next_line(self) -> str | None:
+        """The next line as text, or ``None`` at the end of the file."""
+        if self.pos >= len(self.data):
+            return None
+        m = _EOL.search(self.data, self.pos)
+        end, nxt = (m.start(), m.end()) if m else (len(self.data), len(self.data))
+        raw = self.data[self.pos:end]
+        self.pos = nxt
+        self.i += 1
+        try:
+            return raw.decode("utf-8")
+        except UnicodeDecodeError:
+            return raw.decode("latin-1")
+
+    def remaining_lines(self) -> int:
+        """How many lines are left (an upper bound on the frames still to come)."""
+        d, p = self.data, self.pos
+        return d.count(b"\n", p) + d.count(b"\r", p) - d.count(b"\r\n", p) + 1
+
     def next_tokens(self, expected: str) -> list[str]:
         """Tokens of the next non-blank line (1-based line number kept in ``self.i``)."""
-        while self.i < len(self.lines):
-            self.i += 1
-            toks = self.lines[self.i - 1].split()
+        while (line := self.next_line()) is not None:
+            toks = line.split()
             if toks:
                 return toks
-        raise BVHError(self.path, len(self.lines), f"file ends early: expected {expected}")
+        raise BVHError(self.path, self.i, f"file ends early: expected {expected}")
+
+
+def _count(lines: _Lines, tok: str, what: str) -> int:
+    """A whole number written in ASCII digits (``Frames:``, ``CHANNELS``)."""
+    if not _COUNT.fullmatch(tok):
+        raise lines.error(f"{what}: expected a whole number, found {tok[:40]!r}")
+    return int(tok)
 
 
 def _floats(lines: _Lines, toks: list[str], n: int, what: str) -> list[float]:
@@ -103,16 +141,21 @@ def _parse_hierarchy(lines: _Lines):
             chans.append(())
         else:
             ch = lines.next_tokens("CHANNELS")
-            if ch[0].upper() != "CHANNELS" or len(ch) < 2 or not ch[1].isdigit():
+            if ch[0].upper() != "CHANNELS" or len(ch) < 2:
                 raise lines.error(f"expected 'CHANNELS <n> ...' in joint {name!r}")
-            n = int(ch[1])
+            n = _count(lines, ch[1], f"CHANNELS of {name!r}")
             if len(ch) - 2 != n:
                 raise lines.error(f"CHANNELS of {name!r} says {n} channels but lists {len(ch) - 2}")
+            seen = set()
             for c in ch[2:]:
                 try:
-                    _parse_channel(j, c)
+                    parsed = _parse_channel(j, c)
                 except ValueError as e:
                     raise lines.error(f"in joint {name!r}: {e}") from None
+                if (parsed.kind, parsed.axis) in seen:
+                    raise lines.error(f"joint {name!r} lists {c} twice: each axis may have one "
+                                      "position and one rotation channel")
+                seen.add((parsed.kind, parsed.axis))
             chans.append(tuple(ch[2:]))
         ends.append(end)
         stack.append(j)
@@ -141,9 +184,9 @@ def _parse_motion(lines: _Lines, num_channels: int) -> tuple[np.ndarray, float]:
     if toks[0].upper() != "MOTION":
         raise lines.error(f"expected MOTION after the hierarchy, found {' '.join(toks)!r}")
     toks = lines.next_tokens("'Frames: <n>'")
-    if toks[0].lower() != "frames:" or len(toks) != 2 or not toks[1].isdigit():
+    if toks[0].lower() != "frames:" or len(toks) != 2:
         raise lines.error("expected 'Frames: <number of frames>'")
-    n_frames = int(toks[1])
+    n_frames = _count(lines, toks[1], "Frames")
     frames_line = lines.i
     if n_frames == 0:
         raise lines.error("the file has zero frames")
@@ -153,19 +196,30 @@ def _parse_motion(lines: _Lines, num_channels: int) -> tuple[np.ndarray, float]:
     dt = _floats(lines, toks[2:], 1, "Frame Time")[0]
     if dt <= 0:
         raise lines.error(f"Frame Time must be positive, found {dt}")
-    rows = []
+    if not MIN_FRAME_TIME <= dt <= MAX_FRAME_TIME:
+        raise lines.error(f"Frame Time {dt:g} s is not a frame rate a take can have (expected "
+                          f"{MIN_FRAME_TIME:g} to {MAX_FRAME_TIME:g} s per frame)")
+    if num_channels == 0:
+        raise lines.error("no joint of the hierarchy has channels: there is nothing to animate")
+    # Rows go straight into one array sized by the lines left (never by the header's count,
+    # which may be damaged), so memory stays a small multiple of the file size.
+    values = np.empty((min(n_frames, lines.remaining_lines()), num_channels))
+    rows = 0
     first_data_line = lines.i + 1
-    for k in range(lines.i, len(lines.lines)):
-        line = lines.lines[k]
-        if not line.strip():
+    while (line := lines.next_line()) is not None:
+        toks = line.split()
+        if not toks:
             continue
-        lines.i = k + 1
-        rows.append(_floats(lines, line.split(), num_channels, f"frame {len(rows)}"))
-    if len(rows) != n_frames:
+        if rows == len(values):  # more rows than the header says: count them, then stop
+            rows += 1 + sum(1 for rest in iter(lines.next_line, None) if rest.strip())
+            break
+        values[rows] = _floats(lines, toks, num_channels, f"frame {rows}")
+        rows += 1
+    if rows != n_frames:
         raise BVHError(lines.path, frames_line,
-                       f"'Frames: {n_frames}' but the file has {len(rows)} frames of data "
+                       f"'Frames: {n_frames}' but the file has {rows} frames of data "
                        f"(from line {first_data_line})")
-    return np.asarray(rows, dtype=np.float64), 1.0 / dt
+    return values, 1.0 / dt
 
 
 def detect_scale(skeleton_units: Skeleton) -> tuple[float, str]:
@@ -206,22 +260,32 @@ def read_bvh(path: str | os.PathLike, scale: float | None = None,
     """
     p = str(path)
     try:
-        text = Path(p).read_text(encoding="utf-8", errors="replace")
+        data = Path(p).read_bytes()
     except OSError as e:
         raise BVHError(p, 0, f"cannot read the file: {e.strerror or e}") from None
-    lines = _Lines(p, text)
+    if data[:2] in (b"\xff\xfe", b"\xfe\xff"):
+        raise BVHError(p, 0, "the file is UTF-16 text: save it as UTF-8 or ASCII")
+    lines = _Lines(p, data)
+    del data
     names, parents, offsets, chans, ends = _parse_hierarchy(lines)
     n_ch = sum(len(c) for c in chans)
     values, fps = _parse_motion(lines, n_ch)
+    end_line = lines.i
+    del lines  # the file's bytes: peak memory is the channel table, twice
     raw = Skeleton(tuple(names), tuple(parents), offsets, tuple(chans), tuple(ends))
     if scale is None:
         scale, _ = detect_scale(raw)
-    if not scale > 0:
+    if not (scale > 0 and math.isfinite(scale)):
         raise ValueError(f"scale must be positive metres per file unit, got {scale}")
     skel = Skeleton(tuple(names), tuple(parents), offsets * scale, tuple(chans), tuple(ends))
     pos_cols = [i for i, c in enumerate(skel.channels) if c.kind == "position"]
-    values[:, pos_cols] *= scale
+    with np.errstate(over="ignore"):
+        values[:, pos_cols] *= scale
+    if not (np.isfinite(skel.offsets).all() and np.isfinite(values[:, pos_cols]).all()):
+        raise BVHError(p, end_line, f"offsets or positions overflow when scaled by {scale:g} m "
+                                    "per unit: the numbers are too large for a take")
     motion = Motion(skel, values, fps=fps, scale=float(scale), name=Path(p).stem)
+    del values
     if skip_first_frame:
         motion = motion.drop_first_frame()
     return motion
@@ -232,10 +296,19 @@ def format_bvh(motion: Motion) -> str:
     sk = motion.skeleton
     s = motion.scale
     out = ["HIERARCHY"]
-    children = {j: sk.children(j) for j in range(sk.num_joints)}
+    children: dict[int, list[int]] = {j: [] for j in range(sk.num_joints)}
+    for j, parent in enumerate(sk.parents):
+        if parent >= 0:
+            children[parent].append(j)
 
-    def emit(j: int, indent: int) -> None:
+    # Depth-first without recursion: hierarchies may be deeper than Python's stack.
+    stack: list[tuple[int, int, bool]] = [(0, 0, True)]  # (joint, depth, opening)
+    while stack:
+        j, indent, opening = stack.pop()
         tab = "\t" * indent
+        if not opening:
+            out.append(f"{tab}}}")
+            continue
         if sk.is_end_site[j]:
             out.append(f"{tab}End Site")
         else:
@@ -246,11 +319,9 @@ def format_bvh(motion: Motion) -> str:
         if not sk.is_end_site[j]:
             ch = sk.joint_channels[j]
             out.append(f"{tab}\tCHANNELS {len(ch)} {' '.join(ch)}")
-        for k in children[j]:
-            emit(k, indent + 1)
-        out.append(f"{tab}}}")
+        stack.append((j, indent, False))
+        stack.extend((k, indent + 1, True) for k in reversed(children[j]))
 
-    emit(0, 0)
     vals = motion.channels.copy()
     pos_cols = [i for i, c in enumerate(sk.channels) if c.kind == "position"]
     vals[:, pos_cols] /= s
