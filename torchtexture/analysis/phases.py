@@ -227,6 +227,9 @@ def detect_contacts(motion, feet: Mapping | None = None,
     params = params or ContactParams()
     skel = motion.skeleton
     fd = find_feet(skel, feet)
+    if motion.num_frames < 2:
+        raise ContactError(f"{motion.name or 'the take'} has {motion.num_frames} frame: foot "
+                           "contacts need at least 2 frames (a foot's speed)")
     pos = _moving_average(motion.positions(), max(1, round(params.smooth * motion.fps)))
     heel: dict[str, np.ndarray] = {}
     toe: dict[str, np.ndarray] = {}

@@ -146,6 +146,11 @@ class StyleModel:
                 raise StyleModelError(f"cannot fit take {m.name!r}: {e}") from None
         labels = merge_rare_phases(labels, self.order + 1)
         spec = FeatureSpec.from_motions(prepared)
+        if spec.num_dofs == 0:
+            raise StyleModelError(
+                f"take(s) {', '.join(repr(m.name) for m in prepared)} do not move: every "
+                "channel is constant over the take, so there is no style to model; fit takes "
+                "of a walk")
         unknown = set(self.bandwidth) - set(spec.dof_names)
         if unknown:
             raise StyleModelError(f"bandwidth names unknown DOFs {sorted(unknown)}; modelled "
