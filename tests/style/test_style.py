@@ -133,9 +133,11 @@ def test_load_rejects_foreign_and_corrupt_files(tmp_path):
 
 def test_damaged_model_file(model, tmp_path):
     path = model.save(tmp_path / "style.pt")
-    state = torch.load(path, weights_only=True)
+    from torchtexture.style.model import _unwrap, _wrap
+
+    state = _unwrap(path, torch.load(path, weights_only=True))
     del state["spec"]
-    torch.save(state, path)
+    torch.save(_wrap(state), path)  # a valid checksum over a state that lacks a part
     with pytest.raises(StyleModelError, match="damaged"):
         StyleModel.load(path)
 

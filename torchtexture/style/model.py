@@ -8,6 +8,8 @@ scikit-learn; fitted state ends in ``_``.
 
 from __future__ import annotations
 
+import hashlib
+import io
 import os
 import tempfile
 from collections.abc import Sequence
@@ -25,7 +27,7 @@ from .phase_model import PhaseModel
 from .sampler import SamplerTables, build_tables, conditioning_levels, sample_bands
 
 FORMAT = "torchtexture.StyleModel"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: the state is a checksummed payload; 1 (no checksum) is still read
 
 
 class StyleModel:
@@ -262,7 +264,7 @@ class StyleModel:
         os.close(fd)
         tmp = Path(tmp_name)
         try:
-            torch.save(state, tmp)
+            torch.save(_wrap(state), tmp)
             os.replace(tmp, target)
         finally:
             if tmp.exists():
@@ -283,9 +285,12 @@ class StyleModel:
         if not isinstance(state, dict) or state.get("format") != FORMAT:
             raise StyleModelError(f"{p}: not a torchtexture style model (no "
                                   f"'{FORMAT}' header)")
-        if state.get("version") != FORMAT_VERSION:
-            raise StyleModelError(f"{p}: style model format version {state.get('version')} is "
-                                  f"not supported (this torchtexture reads {FORMAT_VERSION})")
+        if state.get("version") not in (1, FORMAT_VERSION):
+            raise StyleModelError(f"{p}: style model format version {state.get('version')!r} "
+                                  f"is not supported (this torchtexture reads 1 to "
+                                  f"{FORMAT_VERSION}): save it again with this version")
+        if state["version"] == FORMAT_VERSION:
+            state = _unwrap(p, state)
         try:
             model = cls(**state["params"])
             model._check_params()
@@ -294,6 +299,8 @@ class StyleModel:
             model.scale_ = float(state["scale"])
             model.band_takes_ = list(state["bands"])
             model.labels_ = [lab.numpy() for lab in state["labels"]]
+            if not all(torch.isfinite(b).all() for b in model.band_takes_):
+                raise StyleModelError("its bands hold NaN or infinite values")
             model._build()
         except StyleModelError as e:
             raise StyleModelError(f"{p}: damaged style model ({e})") from None
@@ -311,6 +318,33 @@ class StyleModel:
         return (f"StyleModel({p}; fitted on {len(self.take_names_)} take(s) "
                 f"[{', '.join(self.take_names_)}], {frames} frames, {self.spec_.num_dofs} DOFs "
                 f"in {len(self.levels_)} levels, phases: {phases})")
+
+
+def _wrap(state: dict) -> dict:
+    """The saved form: the state serialised, with its SHA-256, so damage is found on load."""
+    buf = io.BytesIO()
+    torch.save(state, buf)
+    payload = buf.getvalue()
+    return {"format": FORMAT, "version": FORMAT_VERSION,
+            "sha256": hashlib.sha256(payload).hexdigest(),
+            "payload": torch.frombuffer(bytearray(payload), dtype=torch.uint8)}
+
+
+def _unwrap(path: Path, saved: dict) -> dict:
+    """The state of a saved model; ``StyleModelError`` if its bytes do not match the SHA-256."""
+    payload = saved.get("payload")
+    payload = payload.numpy().tobytes() if isinstance(payload, torch.Tensor) else None
+    if payload is None or hashlib.sha256(payload).hexdigest() != saved.get("sha256"):
+        raise StyleModelError(f"{path}: damaged style model (its checksum does not match: the "
+                              "file was changed or cut after it was saved); fit it again")
+    try:
+        state = torch.load(io.BytesIO(payload), map_location="cpu", weights_only=True)
+    except Exception as e:  # the checksum matched, so this is a file written by another tool
+        raise StyleModelError(f"{path}: damaged style model (cannot be read: "
+                              f"{type(e).__name__})") from None
+    if not isinstance(state, dict):
+        raise StyleModelError(f"{path}: damaged style model (no state inside)")
+    return state
 
 
 MAX_SAMPLE_BYTES = 8 * 2**30
