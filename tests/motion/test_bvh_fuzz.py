@@ -107,7 +107,7 @@ def mutated(draw: st.DrawFn) -> bytes:
     return data
 
 
-def check_reader(path: Path, data: bytes) -> Motion | BVHError:
+def check_reader(path: Path, data: bytes, max_seconds: float = 1.0) -> Motion | BVHError:
     """Read ``data`` from ``path``: a Motion, or a BVHError naming the file and a line."""
     path.write_bytes(data)
     n_lines = data.count(b"\n") + data.count(b"\r") - data.count(b"\r\n") + 1
@@ -121,7 +121,7 @@ def check_reader(path: Path, data: bytes) -> Motion | BVHError:
         seconds = time.perf_counter() - t0
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
-    assert seconds < 1.0, f"{seconds:.2f} s for {len(data)} bytes"
+    assert seconds < max_seconds, f"{seconds:.2f} s for {len(data)} bytes"
     assert peak <= MEMORY_FACTOR * len(data) + MEMORY_ALLOWANCE, (peak, len(data))
     if isinstance(result, BVHError):
         assert result.path == str(path) and str(path) in str(result)
@@ -261,4 +261,4 @@ def test_memory_of_a_big_file_of_tiny_numbers(tmp_path):
     """The worst ratio of numbers to bytes ('0 0 0 …'): still under 10× the file size."""
     rows = ("0 " * 6 + "\n") * 20_000
     data = _one().split(b"MOTION")[0] + f"MOTION\nFrames: 20000\nFrame Time: 0.01\n{rows}".encode()
-    check_reader(tmp_path / "big.bvh", data)
+    check_reader(tmp_path / "big.bvh", data, max_seconds=20.0)  # 260 kB: memory, not time

@@ -301,6 +301,8 @@ def format_bvh(motion: Motion) -> str:
         if parent >= 0:
             children[parent].append(j)
 
+    # decimals of lengths: at least 6, and enough for 0.1 µm whatever the unit
+    dp = max(6, math.ceil(math.log10(s / 1e-7))) if s > 0 else 6
     # Depth-first without recursion: hierarchies may be deeper than Python's stack.
     stack: list[tuple[int, int, bool]] = [(0, 0, True)]  # (joint, depth, opening)
     while stack:
@@ -315,7 +317,7 @@ def format_bvh(motion: Motion) -> str:
             out.append(f"{tab}{'ROOT' if j == 0 else 'JOINT'} {sk.names[j]}")
         out.append(f"{tab}{{")
         o = sk.offsets[j] / s
-        out.append(f"{tab}\tOFFSET {o[0]:.6f} {o[1]:.6f} {o[2]:.6f}")
+        out.append(f"{tab}\tOFFSET {o[0]:.{dp}f} {o[1]:.{dp}f} {o[2]:.{dp}f}")
         if not sk.is_end_site[j]:
             ch = sk.joint_channels[j]
             out.append(f"{tab}\tCHANNELS {len(ch)} {' '.join(ch)}")
@@ -328,7 +330,8 @@ def format_bvh(motion: Motion) -> str:
     out.append("MOTION")
     out.append(f"Frames: {motion.num_frames}")
     out.append(f"Frame Time: {1.0 / motion.fps:.8f}")
-    out.extend(" ".join(f"{v:.6f}" for v in row) for row in vals)
+    fmt = [f"{{:.{dp if c.kind == 'position' else 6}f}}" for c in sk.channels]
+    out.extend(" ".join(f.format(v) for f, v in zip(fmt, row, strict=True)) for row in vals)
     return "\n".join(out) + "\n"
 
 

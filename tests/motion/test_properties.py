@@ -1,0 +1,95 @@
+"""Property tests over random skeletons (random channel orders per joint, 3- and 6-channel
+joints, End Sites) and random channel values; seeded and bounded for CI."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from torchtexture import Motion, Skeleton, read_bvh, write_bvh
+from torchtexture.analysis.bands import decompose, max_bands
+from torchtexture.motion.features import FeatureSpec
+
+PROPS = settings(max_examples=40, derandomize=True, deadline=None, database=None,
+                 suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                        HealthCheck.too_slow])
+ORDERS = ["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"]
+
+
+@st.composite
+def motions(draw: st.DrawFn, max_joints: int = 8) -> Motion:
+    n = draw(st.integers(1, max_joints))
+    names, parents, offsets, chans, ends = [], [], [], [], []
+    for j in range(n):
+        # parents-first in depth-first order (as a BVH file lists joints): the parent is on
+        # the path from the root to the previous joint, and never an End Site
+        path = []
+        k = j - 1
+        while k >= 0:
+            if not ends[k]:
+                path.append(k)
+            k = parents[k]
+        parent = -1 if j == 0 else draw(st.sampled_from(path))
+        end = j > 0 and draw(st.booleans()) and draw(st.booleans())
+        rot = tuple(f"{a}rotation" for a in draw(st.sampled_from(ORDERS)))
+        pos = tuple(f"{a}position" for a in draw(st.sampled_from(ORDERS)))
+        six = j == 0 or draw(st.integers(0, 4)) == 0
+        if end:
+            ch: tuple[str, ...] = ()
+        elif six:
+            ch = pos + rot if draw(st.booleans()) else rot + pos
+        else:
+            ch = rot
+        names.append(f"j{parent}_End" if end else f"j{j}")
+        parents.append(parent)
+        offsets.append(draw(st.lists(st.floats(-0.5, 0.5), min_size=3, max_size=3)))
+        chans.append(ch)
+        ends.append(end)
+    skel = Skeleton(tuple(names), tuple(parents), np.asarray(offsets), tuple(chans), tuple(ends))
+    frames = draw(st.integers(2, 12))
+    rng = np.random.default_rng(draw(st.integers(0, 2**31)))
+    values = np.zeros((frames, skel.num_channels))
+    for i, c in enumerate(skel.channels):
+        values[:, i] = rng.uniform(-1.0, 1.0, frames) if c.kind == "position" else \
+            rng.uniform(-179.0, 179.0, frames)
+    return Motion(skel, values, fps=float(draw(st.sampled_from([24, 30, 60, 120]))), scale=1.0)
+
+
+@PROPS
+@given(m=motions())
+def test_write_read_round_trip(m, tmp_path_factory):
+    path = write_bvh(m, tmp_path_factory.mktemp("rt") / "m.bvh")
+    back = read_bvh(path, scale=1.0)
+    assert back.skeleton.names == m.skeleton.names
+    assert back.skeleton.joint_channels == m.skeleton.joint_channels
+    assert back.skeleton.is_end_site == m.skeleton.is_end_site
+    np.testing.assert_allclose(back.channels, m.channels, atol=1e-4)
+    np.testing.assert_allclose(back.positions(), m.positions(), atol=1e-6)
+
+
+@PROPS
+@given(m=motions())
+def test_encode_decode_reproduces_positions(m):
+    spec = FeatureSpec.from_motions([m])
+    table, start = spec.encode(m)
+    back = spec.decode(torch.as_tensor(table), m.fps, start=start, scale=m.scale)
+    np.testing.assert_allclose(back.positions(), m.positions(), atol=1e-6)
+
+
+@PROPS
+@given(x=st.integers(0, 2**31), frames=st.integers(1, 300), dofs=st.integers(1, 5),
+       k=st.integers(1, 6))
+def test_bands_sum_to_the_signal(x, frames, dofs, k):
+    k = min(k, max_bands(frames))
+    sig = np.random.default_rng(x).normal(0, 10, (frames, dofs)).cumsum(0)
+    b = decompose(sig, k)
+    assert b.shape == (k, frames, dofs)
+    np.testing.assert_allclose(b.sum(0), sig, atol=1e-8 * max(1.0, np.abs(sig).max()))
+
+
+@PROPS
+@given(m=motions(max_joints=4))
+def test_resample_to_the_same_rate_is_the_identity(m):
+    np.testing.assert_array_equal(m.resample(m.fps).channels, m.channels)
