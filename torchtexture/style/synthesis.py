@@ -263,7 +263,9 @@ def synthesize(model, n: int, frames: int | None, seed: int | torch.Generator = 
         for b, pl in enumerate(plans):
             if pl.path is not None:
                 starts[b] = torch.as_tensor(pl.path[0])
-    raw = to_motions(model, raw_bands, starts, None, f"raw_{seed}", first_index)
+    tag = seed if isinstance(seed, int) else "g"
+    raw = to_motions(model, raw_bands, starts, None, f"{'raw' if refine_ else 'sample'}_{tag}",
+                     first_index)
     if not refine_:
         return Synthesis(raw, raw, raw_bands, raw_bands, phases, prog, plans, starts, None,
                          None, seed if isinstance(seed, int) else None, first_index)
@@ -272,7 +274,7 @@ def synthesize(model, n: int, frames: int | None, seed: int | torch.Generator = 
     p = params or RefineParams()
     problem = model.refine_problem(p.window)
     res = refine(problem, raw_bands, plans, phases, prog, p, gens, progress, log, starts)
-    motions = to_motions(model, res.bands, starts, res.root_offset, f"sample_{seed}",
+    motions = to_motions(model, res.bands, starts, res.root_offset, f"sample_{tag}",
                          first_index)
     return Synthesis(motions, raw, res.bands, raw_bands, phases, prog, plans, starts,
                      res.root_offset, res, seed if isinstance(seed, int) else None, first_index)
