@@ -28,7 +28,7 @@ from .phases import (
 
 SIDES = ("left", "right")
 SWING_BINS = 10
-SWING_PERCENTILE = 20.0
+SWING_PERCENTILE = 60.0
 FOOT_LABELS = {"left": (LEFT_FLAT, LEFT_TOE, BOTH_FLAT), "right": (RIGHT_FLAT, RIGHT_TOE,
                                                                     BOTH_FLAT)}
 
@@ -50,7 +50,7 @@ class GaitStats:
         speed: mean forward speed of the root (m/s).
         leg_length: hip to sole, the longest distance a foot can be from the hip (m).
         swing_height: ``(SWING_BINS,)`` how high a swinging foot's lowest sole point is
-            through its swing (toe off → heel strike, in equal bins of progress): a low
+            through its swing (toe off → heel strike, in equal bins of progress): the 60th
             percentile over the takes' swings, metres above the take's floor.
     """
 

@@ -36,6 +36,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from ..analysis.gait import GaitStats
 from ..motion.features import FeatureSpec
 from ..motion.limbs import Limbs, limb_kinematics
 from ..motion.soles import FlatFoot, Sole
@@ -62,6 +63,9 @@ class RefineParams:
         approach_height: a free foot's lowest point on the frames next to its footfalls.
         clearance, clearance_frames: a free foot further than ``clearance_frames`` from its
             footfalls stays this high.
+        landing_frames, landing_speed: on this many frames before a footfall (and after it),
+            the foot is within ``landing_speed`` × time of where it lands (lifts off): it
+            slows down to land, as a real foot does, instead of stopping dead.
         tolerance: a character is done when every pinned point is this close to its target
             and no sole point is below the floor by more than this.
         miss: a footfall whose worst pinned point is further than this is reported missed.
@@ -83,6 +87,8 @@ class RefineParams:
     approach_height: float = 0.008
     clearance: float = 0.015
     clearance_frames: int = 3
+    landing_frames: int = 3
+    landing_speed: float = 0.4
     tolerance: float = 0.0005
     miss: float = 0.005
     window: int = 4
@@ -170,12 +176,17 @@ class FootGeometry:
 @dataclass(frozen=True)
 class Targets:
     """Per character the plan as tensors: ``target`` ``(B, T, 2, P, 3)`` sole point
-    positions, ``pin`` ``(B, T, 2, P)`` which are pinned, ``low`` ``(B, T, 2)`` the least
+    positions, ``pin`` ``(B, T, 2, P)`` which are pinned; ``tether`` ``(B, T, 2, P, 3)``,
+    ``tether_mask`` ``(B, T, 2, P)`` and ``tether_radius`` ``(B, T, 2)``: near a footfall, how
+    far a point may be from where it lands or lifted off; ``low`` ``(B, T, 2)`` the least
     height of each foot's sole points, ``planted`` ``(B, T, 2)`` bool, ``path`` ``(B, T, 3)``
     or ``None`` and ``has_path`` ``(B,)``; ``footfall`` ``(B, T, 2)`` footfall index or -1."""
 
     target: torch.Tensor
     pin: torch.Tensor
+    tether: torch.Tensor
+    tether_mask: torch.Tensor
+    tether_radius: torch.Tensor
     low: torch.Tensor
     planted: torch.Tensor
     path: torch.Tensor
@@ -184,12 +195,19 @@ class Targets:
 
 
 def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefineParams,
-                 dtype: torch.dtype = torch.float32) -> Targets:
-    """Sole point targets, pins and least heights of every character's plan."""
+                 dtype: torch.dtype = torch.float32, swing: GaitStats | None = None
+                 ) -> Targets:
+    """Sole point targets, pins and least heights of every character's plan.
+
+    A swinging foot between two footfalls stays above ``swing``'s height profile (the
+    style's own swing, :attr:`GaitStats.swing_height`) and above ``params.clearance``."""
     B, T = len(plans), plans[0].frames
     P = geom.soles["left"].local.shape[0]
     target = np.zeros((B, T, 2, P, 3))
     pin = np.zeros((B, T, 2, P), bool)
+    tether = np.zeros((B, T, 2, P, 3))
+    tmask = np.zeros((B, T, 2, P), bool)
+    tradius = np.zeros((B, T, 2))
     low = np.zeros((B, T, 2))
     planted = np.zeros((B, T, 2), bool)
     footfall = np.full((B, T, 2), -1, dtype=np.int64)
@@ -218,19 +236,39 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
                 target[b, a:e, i] = np.stack([xz[:, 0], y, xz[:, 1]], axis=1)
                 pin[b, a:f.heel_off, i] = True
                 pin[b, f.heel_off:e, i] = ball
+                for k in range(1, params.landing_frames + 1):
+                    r = params.landing_speed * k / plan.fps
+                    for t, t_ref in ((a - k, a), (e - 1 + k, e - 1)):
+                        if 0 <= t < T and not planted[b, t, i]:
+                            tether[b, t, i] = target[b, t_ref, i]
+                            tmask[b, t, i] = pin[b, t_ref, i]
+                            tradius[b, t, i] = r
                 planted[b, a:e, i] = True
                 footfall[b, a:e, i] = k
                 m = params.clearance_frames
                 near[max(0, a - m):min(T, e + m)] = True
                 adjacent[max(0, a - 1):a] = True
                 adjacent[e:min(T, e + 1)] = True
-            low[b, near, i] = plan.floor
-            low[b, adjacent, i] = plan.floor + params.approach_height
+            own = [f for f in plan.footfalls if f.foot == s]
+            swinging = np.zeros(T, bool)
+            for f0, f1 in zip(own[:-1], own[1:], strict=True):
+                if swing is None or f1.start - f0.end < 2:
+                    continue
+                t = np.arange(f0.end, f1.start)
+                h = np.clip(swing.swing_floor((t - f0.end + 0.5) / (f1.start - f0.end)), 0, None)
+                low[b, t, i] = plan.floor + np.where(near[t], h, np.maximum(h, params.clearance))
+                swinging[t] = True
+            low[b, near & ~swinging, i] = plan.floor
+            low[b, adjacent, i] = np.maximum(low[b, adjacent, i],
+                                             plan.floor + params.approach_height)
             low[b, planted[b, :, i], i] = plan.floor
+            tmask[b, planted[b, :, i], i] = False
+
     def t(x: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(x, dtype=dtype)
 
-    return Targets(t(target), torch.as_tensor(pin), t(low), torch.as_tensor(planted), t(path),
+    return Targets(t(target), torch.as_tensor(pin), t(tether), torch.as_tensor(tmask),
+                   t(tradius), t(low), torch.as_tensor(planted), t(path),
                    torch.as_tensor(has_path), torch.as_tensor(footfall))
 
 
@@ -249,6 +287,7 @@ class RefineProblem:
         band_std: ``(K, D)`` spread of every band of every DOF in the data (variable units).
         density_lower, density_all: soft-term densities of the lower DOFs / of all DOFs.
         phase_labels: labels of the densities' phase slots.
+        gait: the style's gait statistics (its swing height profile bounds free feet).
     """
 
     spec: FeatureSpec
@@ -262,6 +301,7 @@ class RefineProblem:
     density_lower: WindowDensity
     density_all: WindowDensity
     phase_labels: torch.Tensor
+    gait: GaitStats | None = None
 
 
 def _slots(phases: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
@@ -311,7 +351,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     dtype = torch.float32
     prob = problem
     raw = bands.to(dtype)
-    tg = plan_targets(plans, prob.geom, p, dtype)
+    tg = plan_targets(plans, prob.geom, p, dtype, prob.gait)
     slot = _slots(phases, prob.phase_labels)
     prog = progress.to(dtype)
     gens = list(generators) if generators is not None else \
@@ -347,6 +387,9 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         pin = tg.pin.to(dtype)
         n_pin = pin.sum((1, 2, 3)).clamp(min=1.0)
         plant = (err * pin).sum((1, 2, 3)) / n_pin / 0.01**2
+        gap = (pts - tg.tether)[..., [0, 2]].norm(dim=-1)  # (B, T, 2, P)
+        over = torch.relu(gap - tg.tether_radius.unsqueeze(-1)) * tg.tether_mask
+        plant = plant + over.pow(2).sum((1, 2, 3)) / n_pin / 0.01**2
         y = pts[..., 1]
         floor_v = torch.relu(tg.low.unsqueeze(-1) - y)  # (B, T, 2, P)
         below = torch.relu(floors.view(B, 1, 1, 1) - y)

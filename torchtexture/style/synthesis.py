@@ -126,7 +126,7 @@ def refine_problem(model, window: int = 4) -> RefineProblem:
                                    **common)
     return RefineProblem(spec, model.fps, geom, lower, upper, torch.as_tensor(leg_of),
                          torch.as_tensor(joints == 0), band_std, dens_low, dens_all,
-                         torch.as_tensor(list(labels)))
+                         torch.as_tensor(list(labels)), model.gait_)
 
 
 # ------------------------------------------------------------------------- plans
