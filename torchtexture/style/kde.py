@@ -70,7 +70,7 @@ def draw_categorical(log_w: torch.Tensor, generator: torch.Generator | None = No
         u = torch.rand(*log_w.shape[:-1], 1, generator=generator, dtype=cdf.dtype,
                        device=cdf.device)
     else:
-        u = u.to(cdf.dtype).unsqueeze(-1)
+        u = u.to(cdf.dtype).unsqueeze(-1).contiguous()
     idx = torch.searchsorted(cdf, u * cdf[..., -1:], right=True).squeeze(-1)
     return idx.clamp_(max=log_w.shape[-1] - 1)
 

@@ -267,12 +267,14 @@ class StyleModel:
                           first_index, log)
 
     def plan(self, kind: str = "straight", steps: int | None = None, seed: int = 0,
-             **options) -> FootPlan:
+             seconds: float | None = None, **options) -> FootPlan:
         """A foot plan in this style: ``"straight"``, ``"circle"`` (``radius=``) or
-        ``"in-place"``; ``steps`` footfalls (default 12); step length, width and cadence
-        default to the style's own, drawn per step from its spread with ``seed``."""
+        ``"in-place"``; ``steps`` footfalls (default 12, or as many as fill ``seconds``, to
+        which the plan is then cut); step length, width and cadence (``step_length``,
+        ``step_width``, ``cadence``) default to the style's own, drawn per step from its
+        spread with ``seed``."""
         self._require_fitted()
-        return build_plan(self, kind, steps, seed, **options)
+        return build_plan(self, kind, steps, seed, seconds, **options)
 
     @property
     def gait_(self) -> GaitStats:

@@ -497,6 +497,15 @@ class FootPlan:
         return cls.straight(steps, stats, fps, step_length=step_length, **kw) \
             .renamed("in-place")
 
+    def truncated(self, frames: int) -> FootPlan:
+        """The first ``frames`` frames of the plan (footfalls cut at the end)."""
+        if frames >= self.frames:
+            return self
+        ffs = tuple(replace(f, end=min(f.end, frames), heel_off=min(f.heel_off, frames))
+                    for f in self.footfalls if f.start < frames)
+        path = None if self.path is None else self.path[:frames]
+        return replace(self, footfalls=ffs, frames=int(frames), path=path)
+
     def renamed(self, name: str) -> FootPlan:
         return replace(self, name=name)
 

@@ -72,7 +72,7 @@ class RefineParams:
         window: frames either side in the soft term's densities (paper: 8).
     """
 
-    iterations: int = 300
+    iterations: int = 200
     min_iterations: int = 60
     final_iterations: int = 40
     lr: float = 0.05

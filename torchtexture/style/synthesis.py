@@ -203,13 +203,23 @@ def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> li
     return plans
 
 
-def build_plan(model, kind: str, steps: int | None = None, seed: int = 0, **kw) -> FootPlan:
-    """``"straight"``, ``"circle"`` (``radius``) or ``"in-place"`` plan in this style."""
+def build_plan(model, kind: str, steps: int | None = None, seed: int = 0,
+               seconds: float | None = None, **kw) -> FootPlan:
+    """``"straight"``, ``"circle"`` (``radius``) or ``"in-place"`` plan in this style:
+    ``steps`` footfalls, or (``steps=None``) as many as fill ``seconds`` (default 12 steps);
+    with ``seconds`` the plan is cut to exactly that length."""
     gait = model.gait_
     fd = find_feet(model.spec_.skeleton, model.feet)
     opts = dict(seed=seed, left_sign=left_sign(model.spec_.skeleton, fd), **kw)
     if steps is None:
-        steps = 12
+        steps = 12 if seconds is None else int(math.ceil(seconds / (0.7 * gait.step_time))) + 2
+    if seconds is not None:
+        frames = int(round(seconds * model.fps))
+        plan = build_plan(model, kind, steps, seed, **kw)
+        if plan.frames < frames:
+            raise PlanError(f"{steps} steps of this style last {plan.frames / model.fps:.2f} s, "
+                            f"less than the {seconds:g} s asked for: give more steps")
+        return plan.truncated(frames)
     if kind == "straight":
         return FootPlan.straight(steps, gait, model.fps, **opts)
     if kind == "circle":
@@ -247,6 +257,9 @@ def synthesize(model, n: int, frames: int | None, seed: int | torch.Generator = 
             raise PlanError(f"the plan covers {T} frames ({T / model.fps:.2f} s) but {frames} "
                             f"frames ({frames / model.fps:.2f} s) were asked for: give a longer "
                             "plan or a shorter length")
+        if frames is not None and frames < T:
+            plans = [pl.truncated(frames) for pl in plans]
+            T = frames
         frames = T
         phases, prog = plan_timeline(model, plans)
     else:
