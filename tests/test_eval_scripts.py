@@ -47,3 +47,17 @@ def test_figures_and_footskate(script, args, made, tmp_path, cmu_path):
     run(script, *argv)
     for name in made:
         assert (tmp_path / name).is_file()
+
+
+def test_refine_report(tmp_path):
+    text = run("refine_report.py", str(tmp_path), "--n", "1", "--seconds", "2",
+               "--iterations", "20", "--styles", "normal", "--plans", "timeline",
+               "--skip-dynamic", "--skip-speed", "--skip-heldout")
+    assert "### normal walk" in text and "timeline: refined (worst character)" in text
+    assert "- targets, timeline" in text and "Style kept" in text
+    report = json.loads((tmp_path / "refine_report.json").read_text())
+    plan = report["styles"]["normal"]["plans"]["timeline"]
+    assert plan["refined"]["mean"]["footfalls"] > 0 and plan["history"]
+    assert (tmp_path / "refine_report.md").read_text().startswith("### normal walk")
+    for name in ("feet_normal.png", "pin_error_normal.png"):
+        assert (tmp_path / name).stat().st_size > 10_000
