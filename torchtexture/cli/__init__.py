@@ -1,4 +1,4 @@
-"""Command line: ``torchtexture fit | sample | check | info``.
+"""Command line: ``torchtexture fit | sample | crowd | check | info``.
 
 Each subcommand is one module of this package with ``NAME``, ``HELP``,
 ``add_arguments(parser)`` and ``run(args) -> int``, registered in :func:`build_parser`.
@@ -12,9 +12,9 @@ import argparse
 import sys
 
 from ..errors import TorchTextureError
-from . import check, fit, info, sample
+from . import check, crowd, fit, info, sample
 
-COMMANDS = (fit, sample, check, info)
+COMMANDS = (fit, sample, crowd, check, info)
 
 
 def build_parser() -> argparse.ArgumentParser:

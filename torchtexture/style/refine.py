@@ -72,24 +72,24 @@ class RefineParams:
         window: frames either side in the soft term's densities (paper: 8).
     """
 
-    iterations: int = 200
-    min_iterations: int = 60
-    final_iterations: int = 40
+    iterations: int = 150
+    min_iterations: int = 50
+    final_iterations: int = 30
     lr: float = 0.05
     lr_end: float = 0.002
     soft: float = 1.0
     hard: tuple[float, float] = (10.0, 3000.0)
-    ramp: float = 0.4
+    ramp: float = 0.3
     smooth: float = 1.0
     path: float = 1.0
-    soft_frames: float = 0.5
+    soft_frames: float = 0.25
     sole_lift: float = 0.001
     approach_height: float = 0.008
     clearance: float = 0.015
     clearance_frames: int = 3
     landing_frames: int = 3
     landing_speed: float = 0.4
-    tolerance: float = 0.0005
+    tolerance: float = 0.002
     miss: float = 0.005
     window: int = 4
 

@@ -10,8 +10,8 @@ phase. Its density is a Gaussian kernel density over the data frames of the same
 the sampler's bandwidths (``sigma_scale`` × each feature's std). The log-likelihood of a whole
 take is the sum over DOFs, bands and frames; :meth:`WindowDensity.log_prob` evaluates it
 exactly (every kernel of the phase, no nearest-neighbour cut), batched over characters ×
-bands × DOFs, in query chunks that are recomputed in the backward pass, so memory stays
-bounded whatever the number of characters.
+bands × DOFs, in query chunks whose kernel weights are recomputed in the backward pass (with
+the analytic gradient), so memory stays bounded whatever the number of characters.
 """
 
 from __future__ import annotations
@@ -22,7 +22,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
-from torch.utils.checkpoint import checkpoint
 
 from ..analysis.phases import phase_progress
 
@@ -129,44 +128,75 @@ class WindowDensity:
         W = self.window
         if T < 2 * W + 1:
             return bands.sum((1, 2, 3)) * 0.0
-        f = _features(bands, self.dofs, self.parents, W, progress if self.progress else None)
         G, F = self.inv_sigma.shape
-        Tq = T - 2 * W
-        q = f.permute(1, 2, 0, 3, 4).reshape(G, B * Tq, F).to(self.inv_sigma.dtype)
-        q = q * self.inv_sigma.unsqueeze(1)
-        slot = phase_slot[:, W:T - W].reshape(-1)
-        use = torch.ones_like(slot, dtype=torch.bool) if frames is None else \
-            frames[:, W:T - W].reshape(-1)
-        owner = torch.arange(B).repeat_interleave(Tq)
-        total = torch.zeros(B, dtype=q.dtype)
-        count = torch.zeros(B, dtype=q.dtype)
+        S, P = self.parents.shape
+        dt = self.inv_sigma.dtype
+        # rows (b, t) of the frames to score, and the DOF and parent values at every row
+        own = bands.index_select(-1, self.dofs).permute(0, 2, 1, 3).reshape(B * T, K * S)
+        par = bands.index_select(-1, self.parents.clamp(min=0).flatten()).permute(0, 2, 1, 3)
+        par = (par.reshape(B, T, K, S, P) * (self.parents >= 0).to(bands.dtype)).reshape(
+            B * T, K * S * P)
+        prog = progress.reshape(B * T) if self.progress else None
+        t_all = torch.arange(T)
+        ok = (t_all >= W) & (t_all < T - W)
+        use = ok.expand(B, T) if frames is None else frames & ok
+        offs = torch.arange(-W, W + 1)
+        total = torch.zeros(B, dtype=dt)
+        count = torch.zeros(B, dtype=dt)
         for p in range(len(self.data)):
-            idx = torch.nonzero((slot == p) & use).flatten()
-            if len(idx) == 0:
+            rows = torch.nonzero(((phase_slot == p) & use).reshape(-1)).flatten()
+            if len(rows) == 0:
                 continue
+            Q = len(rows)
+            win = own.index_select(0, (rows.unsqueeze(1) + offs).reshape(-1))
+            parts_f = [win.view(Q, 2 * W + 1, K * S).permute(2, 0, 1),
+                       par.index_select(0, rows).view(Q, K * S, P).permute(1, 0, 2)]
+            if prog is not None:
+                parts_f.append(prog.index_select(0, rows).to(bands.dtype).view(1, Q, 1)
+                               .expand(K * S, Q, 1))
+            qp = torch.cat(parts_f, -1).to(dt) * self.inv_sigma.unsqueeze(1)  # (G, Q, F)
+            owner = torch.div(rows, T, rounding_mode="floor")
             data, half = self.data[p], self.half_sq[p]
             step = max(1, chunk_elements // (G * data.shape[1]))
-            for a in range(0, len(idx), step):
-                sel = idx[a:a + step]
-                qs = q[:, sel]
-                lp = checkpoint(_chunk_log_prob, qs, data, half, use_reentrant=False) \
-                    if qs.requires_grad else _chunk_log_prob(qs, data, half)
-                lp = lp - math.log(data.shape[1]) - self.log_norm.unsqueeze(1)  # (G, Q)
-                total = total.index_add(0, owner[sel], lp.sum(0))
-                count = count.index_add(0, owner[sel], torch.full((len(sel),), float(G),
-                                                                   dtype=q.dtype))
+            parts = [_LogSumKernels.apply(qc, data, half) for qc in qp.split(step, dim=1)]
+            lp = torch.cat(parts, dim=1) - math.log(data.shape[1]) \
+                - self.log_norm.unsqueeze(1)  # (G, Q_p)
+            total = total.index_add(0, owner, lp.sum(0))
+            count = count.index_add(0, owner, torch.full((Q,), float(G), dtype=dt))
         return total / count.clamp(min=1.0)
 
 
-def _chunk_log_prob(q: torch.Tensor, data: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
-    """``log Σ_i exp(−½‖q − y_i‖²)`` for whitened queries ``(G, Q, F)`` and data
-    ``(G, M, F)``: ``(G, Q)``."""
+class _LogSumKernels(torch.autograd.Function):
+    """``log Σ_i exp(−½‖q − y_i‖²)`` for whitened queries ``(G, Q, F)`` and data ``(G, M, F)``
+    → ``(G, Q)``, with the analytic gradient ``Σ_i p_i y_i − q`` (``p`` the kernels'
+    softmax). Only ``q`` is saved; the weights are recomputed in the backward pass, so memory
+    is one chunk's ``(G, Q, M)`` at a time."""
+
+    @staticmethod
+    def forward(ctx, q: torch.Tensor, data: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(q, data, half)
+        p, top, total = _softmax_weights(q, data, half)
+        return top + torch.log(total) - 0.5 * (q * q).sum(-1)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        q, data, half = ctx.saved_tensors
+        p, _, total = _softmax_weights(q, data, half)
+        p.div_(total.unsqueeze(-1))
+        g = torch.bmm(p, data) - q  # (G, Q, F)
+        return g * grad.unsqueeze(-1), None, None
+
+
+def _softmax_weights(q: torch.Tensor, data: torch.Tensor, half: torch.Tensor
+                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Unnormalised kernel weights ``(G, Q, M)`` relative to each row's largest, that largest
+    log weight ``(G, Q)`` and the row sums ``(G, Q)``. Weights below ``e^-80`` of the largest
+    are raised to ``e^-80``: exp stays off the CPU's very slow denormal path (as in the
+    sampler's draws); a sum changes by less than ``M·e^-80``."""
     w = torch.baddbmm(-half.unsqueeze(1), q, data.transpose(1, 2))  # q·y − ½‖y‖²
-    top = w.detach().amax(dim=-1, keepdim=True)
-    # weights below e^-80 of the nearest kernel are raised to e^-80: exp stays off the CPU's
-    # very slow denormal path (as in the sampler's draws); the sum changes by < M·e^-80
-    lse = top.squeeze(-1) + torch.log((w - top).clamp(min=-80.0).exp().sum(-1))
-    return lse - 0.5 * (q**2).sum(-1)
+    top = w.amax(dim=-1)
+    w.sub_(top.unsqueeze(-1)).clamp_(min=-80.0).exp_()
+    return w, top, w.sum(-1)
 
 
 def _features(bands: torch.Tensor, dofs: torch.Tensor, parents: torch.Tensor, W: int,

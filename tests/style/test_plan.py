@@ -1,0 +1,173 @@
+"""Foot plans: builders, the timeline they imply, the JSON format and bad plans."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from torchtexture import StyleModel
+from torchtexture.analysis.phases import LEFT_FLAT, LEFT_TOE, RIGHT_FLAT, RIGHT_TOE
+from torchtexture.style.plan import FootPlan, Footfall, PlanError
+
+
+@pytest.fixture(scope="module")
+def model(cmu_path):
+    from torchtexture import read_bvh
+
+    return StyleModel().fit([read_bvh(cmu_path("35_01")), read_bvh(cmu_path("35_02"))])
+
+
+def _steps(plan: FootPlan) -> np.ndarray:
+    pos = np.array([f.position for f in plan.footfalls])
+    return np.linalg.norm(np.diff(pos, axis=0), axis=1)
+
+
+def test_straight_plan_alternates_feet_at_the_style_step_length(model):
+    plan = model.plan("straight", steps=12, seed=0)
+    feet = [f.foot for f in plan.footfalls]
+    assert len(feet) == 12 and all(a != b for a, b in zip(feet, feet[1:], strict=False))
+    g = model.gait_
+    along = np.diff([f.position[1] for f in plan.footfalls])
+    assert np.all(np.abs(along - g.step_length) < 4 * g.step_length_std + 1e-9)
+    assert along.std() > 0  # drawn per step: steps still vary
+    lat = {f.foot: np.sign(f.position[0]) for f in plan.footfalls}
+    assert lat["left"] != lat["right"]  # the feet on either side of the path
+    assert plan.path is not None and plan.path.shape == (plan.frames, 3)
+    assert np.all(np.diff(plan.path[:, 1]) > 0)  # the root heads along +Z
+    for f in plan.footfalls:
+        assert f.start <= f.heel_off <= f.end
+
+
+def test_step_options_override_the_style(model):
+    plan = model.plan("straight", steps=6, step_length=0.5, cadence=120, seed=1)
+    np.testing.assert_allclose(np.diff([f.position[1] for f in plan.footfalls]), 0.5)
+    starts = np.diff([f.start for f in plan.footfalls])
+    assert np.all(np.abs(starts - 15) <= 1)  # 120 steps/min at 30 fps: 15 frames a step
+
+
+def test_circle_plan_keeps_its_radius(model):
+    plan = model.plan("circle", steps=16, radius=3.0, seed=0)
+    centre = np.array([-3.0, 0.0])  # default: turning towards -X
+    r = np.array([np.linalg.norm(f.position - centre) for f in plan.footfalls])
+    assert np.all(np.abs(r - 3.0) < 0.2)
+    assert abs(plan.footfalls[-1].heading) > 0.5  # the feet turn with the path
+
+
+def test_in_place_takes_tiny_steps(model):
+    plan = model.plan("in-place", steps=10, seed=0)
+    assert np.all(_steps(plan) < 0.3)
+    assert np.all(np.abs(np.diff([f.position[1] for f in plan.footfalls])) <= 0.05 + 1e-9)
+
+
+def test_plan_sized_by_seconds(model):
+    plan = model.plan("straight", seconds=4.0, seed=0)
+    assert plan.frames == 120
+
+
+def test_timeline_implied_by_footfalls():
+    ff = (Footfall("right", 0, 10, 14, np.zeros(2), 0.0),
+          Footfall("left", 14, 24, 28, np.array([0.1, 0.7]), 0.0))
+    lab = FootPlan(ff, 30, 30.0).labels()
+    assert (lab[:10] == RIGHT_FLAT).all() and (lab[10:14] == RIGHT_TOE).all()
+    assert (lab[14:24] == LEFT_FLAT).all() and (lab[24:28] == LEFT_TOE).all()
+
+
+def test_from_timeline_reads_footfalls_from_phases():
+    lab = np.array([RIGHT_FLAT] * 10 + [RIGHT_TOE] * 3 + [LEFT_FLAT] * 9 + [LEFT_TOE] * 4)
+    T = len(lab)
+    centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
+    yaw = {"left": np.zeros(T), "right": np.full(T, 0.1)}
+    plan = FootPlan.from_timeline(lab, centre, yaw, 30.0)
+    r, left = plan.footfalls
+    assert (r.foot, r.start, r.heel_off, r.end) == ("right", 0, 10, 13)
+    assert (left.foot, left.start, left.heel_off, left.end) == ("left", 13, 22, 26)
+    np.testing.assert_allclose(left.position, [0.1, 1.0])
+    assert r.heading == pytest.approx(0.1)
+
+
+def test_from_motion_finds_the_takes_steps(model, walk_35_01):
+    take = model.prepare(walk_35_01)
+    plan = FootPlan.from_motion(take)
+    from torchtexture.analysis.phases import detect_contacts
+
+    c = detect_contacts(take)
+    assert len(plan.footfalls) == len(c.steps)
+    for f, st in zip(plan.footfalls, sorted(c.steps, key=lambda s: (s.start, s.foot)),
+                     strict=True):
+        assert f.foot == st.foot and f.start == st.start and f.end == st.end
+        assert np.linalg.norm(f.position - st.position[[0, 2]]) < 0.05
+
+
+def test_json_round_trip(model, tmp_path):
+    plan = model.plan("circle", steps=8, radius=2.0, seed=3)
+    path = tmp_path / "plan.json"
+    plan.to_json(path)
+    back = FootPlan.from_json(path)
+    assert back.frames == plan.frames and back.fps == plan.fps and back.name == plan.name
+    for a, b in zip(plan.footfalls, back.footfalls, strict=True):
+        assert (a.foot, a.start, a.heel_off, a.end) == (b.foot, b.start, b.heel_off, b.end)
+        np.testing.assert_allclose(a.position, b.position, atol=1e-6)
+        assert a.heading == pytest.approx(b.heading, abs=1e-6)
+    np.testing.assert_allclose(back.path, plan.path, atol=1e-5)
+    assert not list(tmp_path.glob(".*tmp"))
+
+
+def test_shifted_and_truncated(model):
+    plan = model.plan("straight", steps=8, seed=0)
+    moved = plan.shifted(2.0, -1.0, math.pi / 2)
+    f0, g0 = plan.footfalls[0], moved.footfalls[0]
+    # heading +Z turned by 90° heads along +X
+    np.testing.assert_allclose(g0.position, [f0.position[1] + 2.0, -f0.position[0] - 1.0],
+                               atol=1e-9)
+    assert g0.heading == pytest.approx(f0.heading + math.pi / 2)
+    cut = plan.truncated(60)
+    assert cut.frames == 60 and all(f.end <= 60 for f in cut.footfalls)
+
+
+def _plan_text(footfalls: list[dict]) -> str:
+    lines = ['{"format": "torchtexture.FootPlan", "version": 1, "frames": 40, "fps": 30,',
+             ' "footfalls": [']
+    lines += [("  " + json.dumps(f) + ",") for f in footfalls]
+    lines[-1] = lines[-1].rstrip(",")
+    return "\n".join(lines + [" ]}"])
+
+
+def test_bad_plans_name_the_footfall(tmp_path):
+    with pytest.raises(PlanError, match="no footfalls"):
+        FootPlan((), 10, 30.0)
+    ok = {"foot": "left", "start": 0, "end": 10, "x": 0, "z": 0}
+    overlap = {"foot": "left", "start": 5, "end": 15, "x": 0, "z": 0.5}
+    p = tmp_path / "overlap.json"
+    p.write_text(_plan_text([ok, overlap]))
+    with pytest.raises(PlanError, match=r"overlap\.json, line 4: footfall 1 .*overlaps"):
+        FootPlan.from_json(p)
+    p.write_text(_plan_text([ok, {"foot": "left", "start": 20, "x": 0, "z": 0}]))
+    with pytest.raises(PlanError, match=r"line 4: footfall 1: missing end"):
+        FootPlan.from_json(p)
+    p.write_text(_plan_text([ok, {"foot": "middle", "start": 20, "end": 30, "x": 0, "z": 1}]))
+    with pytest.raises(PlanError, match=r"line 4: footfall 1 .*'left' or 'right'"):
+        FootPlan.from_json(p)
+    p.write_text('{"footfalls": [\n  {"foot": "left",, }\n]}')
+    with pytest.raises(PlanError, match=r"line 2: not valid JSON"):
+        FootPlan.from_json(p)
+    with pytest.raises(PlanError, match="no such plan file"):
+        FootPlan.from_json(tmp_path / "missing.json")
+
+
+def test_unreachable_step_and_short_plan_are_refused(model):
+    far = (Footfall("right", 0, 10, 14, np.zeros(2), 0.0),
+           Footfall("left", 14, 24, 28, np.array([0.0, 5.0]), 0.0))
+    with pytest.raises(PlanError, match="footfall 1 .* more than the legs reach"):
+        model.synthesize(1, plan=FootPlan(far, 30, 30.0))
+    short = model.plan("straight", steps=4, seed=0)
+    with pytest.raises(PlanError, match="covers .* frames"):
+        model.synthesize(1, seconds=60, plan=short)
+    with pytest.raises(PlanError, match="2 plans for 3 characters"):
+        model.synthesize(3, plan=[short, short])
+    with pytest.raises(PlanError, match="at least one step"):
+        model.plan("straight", steps=0)
+    with pytest.raises(PlanError, match="unknown plan"):
+        model.plan("zigzag")
