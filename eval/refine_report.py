@@ -357,21 +357,19 @@ def speed_child(n: int, seconds: float, iterations: int | None) -> None:
                       "peak_rss_mb": rss}))
 
 
-def report_speed(args) -> list[dict]:
-    rows = []
-    for n in args.speed_sizes:
-        cmd = [sys.executable, str(Path(__file__).resolve()), "--_speed-child", str(n),
-               "--seconds", str(args.seconds)]
-        if args.iterations is not None:
-            cmd += ["--iterations", str(args.iterations)]
-        out = subprocess.run(cmd, capture_output=True, text=True)
-        if out.returncode != 0:
-            raise RuntimeError(f"speed run of {n} characters failed:\n{out.stderr[-2000:]}")
-        row = json.loads(out.stdout.strip().splitlines()[-1])
-        print(f"[speed] {n} × {args.seconds:g} s: {row['wall_s']:.1f} s, "
-              f"{row['peak_rss_mb']:.0f} MB", flush=True)
-        rows.append(row)
-    return rows
+def speed_run(n: int, args) -> dict:
+    """One size of the speed curve, run in a child process of this script."""
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--_speed-child", str(n),
+           "--seconds", str(args.seconds)]
+    if args.iterations is not None:
+        cmd += ["--iterations", str(args.iterations)]
+    out = subprocess.run(cmd, capture_output=True, text=True)
+    if out.returncode != 0:
+        raise RuntimeError(f"speed run of {n} characters failed:\n{out.stderr[-2000:]}")
+    row = json.loads(out.stdout.strip().splitlines()[-1])
+    print(f"[speed] {n} × {args.seconds:g} s: {row['wall_s']:.1f} s, "
+          f"{row['peak_rss_mb']:.0f} MB", flush=True)
+    return row
 
 
 # ---------------------------------------------------------------- figures
@@ -633,24 +631,31 @@ def main(argv: list[str] | None = None) -> int:
                            "refine_params": asdict(params), "plan_seed": PLAN_SEED},
               "git": git_state(), "styles": {}}
     md = []
+
+    def save(text: str | None = None) -> None:  # after every part, so a cut run keeps its parts
+        if text is not None:
+            md.append(text)
+            print("\n" + text + "\n", flush=True)
+        report["wall_s"] = time.perf_counter() - t_all
+        tail = (f"Report wall time {report['wall_s']:.0f} s; settings: n={args.n}, "
+                f"{args.seconds:g} s, iterations={args.iterations or 'default'}.")
+        (out / "refine_report.md").write_text("\n\n".join([*md, tail]) + "\n")
+        (out / "refine_report.json").write_text(json.dumps(report, indent=1, default=float))
+
     for key in args.styles:
         r = report_style(key, args, params)
         report["styles"][key] = r
-        md.append(style_tables(r, args))
-        print("\n" + md[-1] + "\n", flush=True)
+        save(style_tables(r, args))
     if not args.skip_heldout:
         report["heldout"] = report_heldout(args, params)
-        md.append(heldout_table(report["heldout"], args))
-        print("\n" + md[-1] + "\n", flush=True)
+        save(heldout_table(report["heldout"], args))
     if not args.skip_speed:
-        report["speed"] = report_speed(args)
-        md.append(speed_table(report["speed"], args))
-        print("\n" + md[-1] + "\n", flush=True)
-    report["wall_s"] = time.perf_counter() - t_all
-    md.append(f"Report wall time {report['wall_s']:.0f} s; settings: n={args.n}, "
-              f"{args.seconds:g} s, iterations={args.iterations or 'default'}.")
-    (out / "refine_report.md").write_text("\n\n".join(md) + "\n")
-    (out / "refine_report.json").write_text(json.dumps(report, indent=1, default=float))
+        report["speed"] = []
+        for n in args.speed_sizes:
+            report["speed"].append(speed_run(n, args))
+            save()
+        save(speed_table(report["speed"], args))
+    save()
     print(f"\nwrote {out / 'refine_report.json'}, {out / 'refine_report.md'} and figures "
           f"(wall {report['wall_s']:.0f} s)")
     return 0
