@@ -1,6 +1,7 @@
 """Sampling benchmark: prints wall time, output frames per second and peak memory.
 
     python eval/bench.py [--style 35] [--crowd 100] [--seconds 10]
+    python eval/bench.py --export 10 100 [1000] --export-only   # the crowd export, end to end
 
 Measures, in one run on this machine's CPU threads:
   * one character × 10 s at 30 fps with the batched sampler;
@@ -8,14 +9,22 @@ Measures, in one run on this machine's CPU threads:
   * the straightforward loop — one character, one DOF, one band at a time, the same kernel
     tables and the same exact draws — and the batched sampler's speed-up over it.
 Targets (issue): one 10-s walk under 1 s; 100 × 10 s under 10 s; memory under 2 GB.
+
+``--export N …``: ``torchtexture.crowd.export`` of N walkers × ``--seconds`` (takes fitted on
+the fly, straight plans in a grid, refined, checked, written to a temporary folder), each N in
+a fresh process so its peak RSS is its own; a table of seconds per stage (fit, sample+refine,
+check, write BVH + glTF, preview), seconds per character and peak RSS.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import resource
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -93,13 +102,62 @@ def timed(fn):
     return out, time.perf_counter() - t0
 
 
+def export_one(style: str, n: int, seconds: float, iterations: int | None, batch: int) -> dict:
+    """One crowd export in this process: seconds per stage and peak RSS."""
+    from torchtexture.crowd.export import export
+
+    stages: dict = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        export([cmu_take(t) for t in TAKES[style]], f"{tmp}/crowd", n=n, seconds=seconds,
+               iterations=iterations, batch=batch, progress=False, timings=stages)
+        total = time.perf_counter() - t0
+    return {"n": n, "stages": stages, "total": total, "peak_rss_mb": peak_rss_mb()}
+
+
+def export_bench(args: argparse.Namespace) -> None:
+    """The crowd export for each N of ``--export``, in a fresh process each."""
+    rows = []
+    for n in args.export:
+        cmd = [sys.executable, __file__, "--export-one", str(n), "--style", args.style,
+               "--seconds", str(args.seconds), "--batch", str(args.batch)]
+        if args.iterations is not None:
+            cmd += ["--iterations", str(args.iterations)]
+        out = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    names = ("fit", "sample+refine", "check", "write", "preview")
+    print(f"crowd export, {args.seconds:g} s walkers, batch {args.batch}, refinement "
+          f"{args.iterations or 'default'} iterations, {torch.get_num_threads()} threads:\n")
+    print("| characters | " + " | ".join(f"{s} s" for s in names)
+          + " | total s | s per character | peak RSS (MB) |")
+    print("|---:|" + "---:|" * (len(names) + 3))
+    for r in rows:
+        st = r["stages"]
+        print(f"| {r['n']} | " + " | ".join(f"{st.get(s, 0.0):.2f}" for s in names)
+              + f" | {r['total']:.1f} | {r['total'] / r['n']:.3f} | {r['peak_rss_mb']:,.0f} |")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--style", choices=sorted(TAKES), default="35")
     p.add_argument("--crowd", type=int, default=100)
     p.add_argument("--seconds", type=float, default=10.0)
     p.add_argument("--skip-loop", action="store_true", help="skip the slow reference loop")
+    p.add_argument("--export", type=int, nargs="+", default=None,
+                   help="also time the crowd export for these crowd sizes (e.g. 10 100 1000)")
+    p.add_argument("--export-only", action="store_true", help="only the crowd export")
+    p.add_argument("--iterations", type=int, default=None,
+                   help="refinement iterations of the crowd export (default: the default)")
+    p.add_argument("--batch", type=int, default=25, help="crowd export batch (default 25)")
+    p.add_argument("--export-one", type=int, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
+    if args.export_one is not None:
+        print(json.dumps(export_one(args.style, args.export_one, args.seconds, args.iterations,
+                                    args.batch)))
+        return 0
+    if args.export and args.export_only:
+        export_bench(args)
+        return 0
     takes = [read_bvh(cmu_take(n)) for n in TAKES[args.style]]
     model, fit_s = timed(lambda: StyleModel().fit(takes))
     frames = int(round(args.seconds * model.fps))
@@ -128,6 +186,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"targets: 1 × {args.seconds:g} s under 1 s: {'yes' if ok1 else 'NO'}; "
           f"{args.crowd} × {args.seconds:g} s under 10 s: {'yes' if ok2 else 'NO'}; "
           f"peak memory under 2 GB: {'yes' if peak_rss_mb() < 2048 else 'NO'}")
+    if args.export:
+        print()
+        export_bench(args)
     return 0
 
 

@@ -59,8 +59,8 @@ def check_layout(n: int, layout: str, spacing: float, pitch: float | None = None
 
 
 def _capacity(layout: str, pitch: float, area: float) -> int:
-    if layout == "circle":
-        return max(1, int(math.pi * area / pitch))
+    if layout == "circle":  # chord between neighbours on a ring of diameter ``area``
+        return 1 if pitch >= area else max(1, int(math.pi / math.asin(pitch / area) + 1e-9))
     per_side = int(math.floor(area / pitch + 1e-9)) + 1
     return per_side ** 2 if layout == "grid" else int(0.5 * per_side ** 2)
 
@@ -87,7 +87,7 @@ def place(n: int, layout: str = "grid", spacing: float = 1.5, seed: int = 0,
         return [Placement((k % cols - (cols - 1) / 2) * pitch,
                           (k // cols - (rows - 1) / 2) * pitch, 0.0) for k in range(n)]
     if layout == "circle":
-        radius = max(pitch, n * pitch / (2 * math.pi)) if n > 1 else 0.0
+        radius = ring_chord_radius(n, pitch)
         out = []
         for k in range(n):
             phi = 2 * math.pi * k / n
@@ -95,6 +95,11 @@ def place(n: int, layout: str = "grid", spacing: float = 1.5, seed: int = 0,
                                  phi + math.pi / 2))
         return out
     return _random(n, pitch, seed, area)
+
+
+def ring_chord_radius(n: int, pitch: float) -> float:
+    """Radius of a ring on which ``n`` evenly spaced points are ``pitch`` apart (0 for one)."""
+    return pitch / (2.0 * math.sin(math.pi / n)) if n > 1 else 0.0
 
 
 def _random(n: int, pitch: float, seed: int, area: float | None) -> list[Placement]:

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from ..style.plan import FootPlan
-from .layout import CrowdError, Placement
+from .layout import CrowdError, Placement, ring_chord_radius
 
 PLAN_KINDS = ("straight", "circle", "in-place", "timeline")
 
@@ -36,7 +36,7 @@ def plan_pitch(kind: str, layout: str, spacing: float, radius: float) -> float:
 
 def ring_radius(n: int, spacing: float, radius: float) -> float:
     """Radius of a procession ring holding ``n`` characters ``spacing`` apart."""
-    return max(radius, n * spacing / (2.0 * math.pi))
+    return max(radius, ring_chord_radius(n, spacing))
 
 
 def step_seed(seed: int, index: int) -> int:

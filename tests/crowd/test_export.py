@@ -1,0 +1,191 @@
+"""The crowd export end to end on a small crowd: files, round trips, validator, manifest
+figures against the physical check of the written files, seeds, failure, one walker alone."""
+
+from __future__ import annotations
+
+import json
+import shlex
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchtexture import read_bvh
+from torchtexture.cli import main
+from torchtexture.crowd.export import export
+from torchtexture.crowd.gltf import read_gltf_summary
+from torchtexture.physics import build_humanoid, check
+from torchtexture.style.plan import FootPlan
+
+N, SECONDS, ITER = 3, 2.0, 20
+SMALL = dict(n=N, seconds=SECONDS, iterations=ITER, gif_seconds=1.0, progress=False)
+
+
+def _export(sources, out: Path, **kw):
+    walkers = []
+    opts = SMALL | kw
+    manifest = export(sources, out, hook=lambda stage, x: walkers.extend(x)
+                      if stage == "walkers" else None, **opts)
+    return manifest, walkers
+
+
+@pytest.fixture(scope="module")
+def takes(cmu_path) -> list[Path]:
+    return [cmu_path("35_01"), cmu_path("35_02")]
+
+
+@pytest.fixture(scope="module")
+def crowd(tmp_path_factory, takes):
+    out = tmp_path_factory.mktemp("crowd") / "crowd"
+    manifest, walkers = _export(takes, out)
+    return out, manifest, walkers
+
+
+def test_files_present(crowd) -> None:
+    out, manifest, _ = crowd
+    names = [f"walker_{k:03d}" for k in range(N)]
+    assert sorted(p.name for p in (out / "walkers").iterdir()) == [f"{n}.bvh" for n in names]
+    assert sorted(p.name for p in (out / "plans").iterdir()) == [f"{n}.plan.json"
+                                                                 for n in names]
+    for f in ("crowd.glb", "manifest.json", "style.pt", "preview.png", "preview.gif"):
+        assert (out / f).stat().st_size > 0, f
+    assert [p.name for p in out.parent.iterdir()] == ["crowd"]  # no temporary folder left
+    on_disk = json.loads((out / "manifest.json").read_text())
+    assert on_disk == json.loads(json.dumps(manifest))
+    assert set(on_disk["versions"]) >= {"torchtexture", "torch", "mujoco"}
+    assert "crowd mean of 3" in manifest["summary"] and "35_01" in manifest["summary"]
+    assert manifest["min_root_distance_m"] >= 0.5
+
+
+def test_bvh_round_trip_and_scene(crowd) -> None:
+    out, manifest, walkers = crowd
+    for w, entry in zip(walkers, manifest["characters"], strict=True):
+        m = read_bvh(out / entry["bvh"])
+        assert m.skeleton.same_layout(w.motion.skeleton)
+        assert m.skeleton.joint_channels == w.motion.skeleton.joint_channels
+        np.testing.assert_allclose(m.positions(), w.motion.positions(), atol=1e-4)
+        start = m.root_positions()[0, [0, 2]]
+        assert np.hypot(*(start - [entry["placement"]["x"], entry["placement"]["z"]])) < 0.6
+
+
+def test_placed_apart(crowd) -> None:
+    _, manifest, walkers = crowd
+    xs = sorted(e["placement"]["x"] for e in manifest["characters"])
+    assert min(np.diff(xs)) >= 1.5 - 1e-9 or len({round(x, 6) for x in xs}) < N
+    roots = np.stack([w.motion.root_positions()[:, [0, 2]] for w in walkers])
+    d = np.linalg.norm(roots[:, None] - roots[None], axis=-1).min(axis=-1)
+    d[np.eye(N, dtype=bool)] = np.inf
+    assert d.min() == pytest.approx(manifest["min_root_distance_m"], abs=1e-6)
+
+
+def test_gltf_valid_with_counts(crowd, gltf_validator) -> None:
+    out, manifest, walkers = crowd
+    s = read_gltf_summary(out / "crowd.glb")
+    J = walkers[0].motion.skeleton.num_joints
+    assert s["skins"] == N and s["nodes"] == N * (J + 2) + 1 and s["animations"] == 1
+    assert s["characters"] == [e["name"] for e in manifest["characters"]]
+    T = walkers[0].motion.num_frames
+    assert s["time_range"][0] == 0.0
+    assert s["time_range"][1] == pytest.approx((T - 1) / manifest["fps"], abs=1e-5)
+    issues = gltf_validator(out / "crowd.glb")
+    assert issues["numErrors"] == 0, issues["messages"]
+
+
+def test_manifest_figures_are_the_check_of_the_files(crowd) -> None:
+    out, manifest, _ = crowd
+    hum = None
+    for e in manifest["characters"]:
+        m = read_bvh(out / e["bvh"])
+        hum = hum or build_humanoid(m.skeleton)
+        got = check(m, plan=FootPlan.from_json(out / e["plan_file"]).check_steps(),
+                    humanoid=hum)
+        for key, want in e["check"].items():
+            tol = 0.01 if key == "skate_ratio" else 0.05
+            assert got[key] == pytest.approx(want, abs=tol), (e["name"], key)
+    worst = manifest["crowd"]["worst"]
+    assert worst["skate_mm"] == max(e["check"]["skate_mm"] for e in manifest["characters"])
+
+
+def test_same_seed_same_files_other_seed_differs(crowd, tmp_path) -> None:
+    out, _, _ = crowd
+    again, _ = _export(out / "style.pt", tmp_path / "again")
+    other, _ = _export(out / "style.pt", tmp_path / "other", seed=1)
+    for f in ["crowd.glb", *[f"walkers/walker_{k:03d}.bvh" for k in range(N)],
+              *[f"plans/walker_{k:03d}.plan.json" for k in range(N)]]:
+        assert (tmp_path / "again" / f).read_bytes() == (out / f).read_bytes(), f
+    for k in range(N):
+        f = f"walkers/walker_{k:03d}.bvh"
+        assert (tmp_path / "other" / f).read_bytes() != (out / f).read_bytes(), f
+    assert again["characters"][1]["check"] == json.loads(
+        (out / "manifest.json").read_text())["characters"][1]["check"]
+
+
+def test_interrupted_export_leaves_nothing(crowd, tmp_path) -> None:
+    out, _, _ = crowd
+
+    def boom(stage, payload):
+        if stage == "written" and payload.name == "walker_001.bvh":
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        export(out / "style.pt", tmp_path / "c", n=2, seconds=1.0, iterations=5,
+               progress=False, preview=False, hook=boom)
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "keep.txt").write_text("old")
+    with pytest.raises(KeyboardInterrupt):  # a forced export that fails keeps the old folder
+        export(out / "style.pt", tmp_path / "c", n=2, seconds=1.0, iterations=5,
+               progress=False, preview=False, hook=boom, force=True)
+    assert [p.name for p in tmp_path.iterdir()] == ["c"]
+    assert [p.name for p in (tmp_path / "c").iterdir()] == ["keep.txt"]
+
+
+def test_walker_regenerated_alone(crowd, tmp_path, monkeypatch) -> None:
+    """The manifest's command, run as printed, gives walker k again. Walker k does not depend
+    on n (its random stream is (seed, k)); float batching may flip an isolated kernel draw, so
+    the comparison allows centimetres (see test_walker_alone_bit_for_bit)."""
+    out, manifest, _ = crowd
+    entry = manifest["characters"][2]
+    argv = shlex.split(entry["regenerate"])
+    assert argv[:2] == ["torchtexture", "sample"]
+    argv[argv.index("-o") + 1] = str(tmp_path / "again")
+    monkeypatch.chdir(out)
+    assert main(argv[1:]) == 0
+    (alone,) = (tmp_path / "again").glob("*.bvh")
+    a, b = read_bvh(alone).positions(), read_bvh(out / entry["bvh"]).positions()
+    assert np.abs(a - b).max() < 0.05
+    assert np.abs(a - b).mean() < 0.005
+
+
+def test_bad_input_fails_before_any_work(crowd, takes, tmp_path, cmu_path, capsys) -> None:
+    out, _, _ = crowd
+    style = str(out / "style.pt")
+    target = str(tmp_path / "x")
+    cases = [
+        ([str(takes[0]), str(cmu_path("131_01"))], "different skeletons"),
+        ([style, "-n", "0"], "at least 1 character"),
+        ([style, "--layout", "hex"], "unknown layout"),
+        ([style, "--plan", "zigzag"], "unknown plan"),
+        ([style, "--spacing", "0.3"], "too small"),
+        ([style, "-n", "50", "--area", "3"], "spacing too small for 50"),
+        ([style, "-o", str(out)], "not empty"),
+        ([style, "-o", str(out / "manifest.json" / "sub")], "cannot write"),
+    ]
+    for args, message in cases:
+        argv = ["crowd", *args] + ([] if "-o" in args else ["-o", target])
+        assert main(argv) == 2, args
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], (args, err)
+    assert not (tmp_path / "x").exists()
+
+
+def test_bench_export_runs() -> None:
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[2]
+    out = subprocess.run([sys.executable, str(root / "eval" / "bench.py"), "--export", "2",
+                          "--export-only", "--seconds", "1", "--iterations", "5"], cwd=root,
+                         capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "| 2 |" in out.stdout and "peak RSS" in out.stdout
