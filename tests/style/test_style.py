@@ -170,3 +170,14 @@ def test_save_into_a_folder_is_refused(model, tmp_path):
     with pytest.raises(StyleModelError, match="folder"):
         model.save(tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_character_does_not_depend_on_its_batch(model):
+    """Character k of sample(n, seed) is the same walk for any n, and alone (first_index)."""
+    one = model.sample(1, seconds=2, seed=3)[0].channels
+    for n in (7, 100):
+        takes = model.sample(n, seconds=2, seed=3)
+        np.testing.assert_array_equal(takes[0].channels, one)
+    alone = model.sample(1, seconds=2, seed=3, first_index=37)[0].channels
+    np.testing.assert_array_equal(alone, takes[37].channels)
+    assert not np.array_equal(takes[1].channels, one)

@@ -198,7 +198,9 @@ class StyleModel:
         self.tables_: SamplerTables = build_tables(
             self.band_takes_, self.labels_, self.levels_, N, sigma,
             self.phase_model_.labels, self.progress_bandwidth, self.kernel, self.shrinkage,
-            self.phase_model_.typical_durations)
+            self.phase_model_.typical_durations, dtype=torch.float64)
+        # float64 draws: a character's kernel weights come out the same to the last bit
+        # whatever the batch around it, so its walk depends only on (seed, index)
 
     # ------------------------------------------------------------------ sample
     def sample_tables(self, n: int = 1, seconds: float | None = None, frames: int | None = None,

@@ -158,11 +158,16 @@ class WindowDensity:
             owner = torch.div(rows, T, rounding_mode="floor")
             data, half = self.data[p], self.half_sq[p]
             step = max(1, chunk_elements // (G * data.shape[1]))
-            parts = [_LogSumKernels.apply(qc, data, half) for qc in qp.split(step, dim=1)]
-            lp = torch.cat(parts, dim=1) - math.log(data.shape[1]) \
-                - self.log_norm.unsqueeze(1)  # (G, Q_p)
-            total = total.index_add(0, owner, lp.sum(0))
-            count = count.index_add(0, owner, torch.full((Q,), float(G), dtype=dt))
+            # one character's frames at a time: a matrix product's rounding depends on how
+            # many rows it has, and a character's result must not depend on its batch
+            who, counts = torch.unique_consecutive(owner, return_counts=True)
+            for b, q_b in zip(who.tolist(), qp.split(counts.tolist(), dim=1), strict=True):
+                parts = [_LogSumKernels.apply(qc, data, half) for qc in q_b.split(step, dim=1)]
+                lp = torch.cat(parts, dim=1) - self.log_norm.unsqueeze(1)  # (G, Q_b)
+                total = total.index_add(0, torch.tensor([b]), lp.sum().view(1)
+                                        - math.log(data.shape[1]) * lp.numel())
+                count = count.index_add(0, torch.tensor([b]),
+                                        torch.tensor([float(lp.numel())], dtype=dt))
         return total / count.clamp(min=1.0)
 
 

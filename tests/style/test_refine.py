@@ -1,0 +1,155 @@
+"""Refinement: the soft term's densities, the limb FK it pins through, and the loop itself."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from torchtexture import StyleModel
+from torchtexture.analysis.phases import find_feet
+from torchtexture.motion.features import RootStart
+from torchtexture.motion.limbs import Limbs, limb_kinematics
+from torchtexture.motion.soles import sole
+from torchtexture.physics import build_humanoid, check, mujoco_to_bvh, replay
+from torchtexture.physics.replay import box_corners
+from torchtexture.style.refine import RefineParams, _slots
+from torchtexture.style.window_density import WindowDensity, _LogSumKernels
+
+FAST = RefineParams()
+
+
+@pytest.fixture(scope="module")
+def model(cmu_path):
+    from torchtexture import read_bvh
+
+    return StyleModel().fit([read_bvh(cmu_path("35_01")), read_bvh(cmu_path("35_02"))])
+
+
+@pytest.fixture(scope="module")
+def refined(model):
+    """Two characters × 3 s, refined on their own timelines."""
+    return model.synthesize(2, seconds=3, seed=5, refine=True, refine_params=FAST)
+
+
+def test_kernel_sum_is_exact_and_its_gradient_analytic():
+    g = torch.Generator().manual_seed(0)
+    q = torch.randn(3, 5, 4, dtype=torch.float64, generator=g, requires_grad=True)
+    d = torch.randn(3, 7, 4, dtype=torch.float64, generator=g)
+    half = 0.5 * (d**2).sum(-1)
+    brute = torch.logsumexp(-0.5 * ((q.unsqueeze(2) - d.unsqueeze(1)) ** 2).sum(-1), -1)
+    torch.testing.assert_close(_LogSumKernels.apply(q, d, half), brute)
+    assert torch.autograd.gradcheck(lambda x: _LogSumKernels.apply(x, d, half), (q,))
+
+
+def test_window_density_matches_a_brute_force_kde():
+    """One DOF, one band, one phase: the log density of a window is the KDE's."""
+    g = torch.Generator().manual_seed(1)
+    band = torch.randn(1, 40, 2, dtype=torch.float64, generator=g)  # (K, T, D)
+    lab = np.zeros(40, dtype=np.int64)
+    sigma = torch.full((1, 2), 0.3, dtype=torch.float64)
+    dens = WindowDensity.build([band], [lab], torch.tensor([1]), torch.tensor([[0]]), 2, sigma,
+                               [0], None, dtype=torch.float64)
+    query = torch.randn(1, 1, 12, 2, dtype=torch.float64, generator=g)
+    lp = dens.log_prob(query, torch.zeros(1, 12, dtype=torch.int64))
+    data = torch.stack([torch.cat([band[0, t - 2:t + 3, 1], band[0, t, :1]])
+                        for t in range(2, 38)])  # (M, 6): window of DOF 1, parent DOF 0
+    qs = torch.stack([torch.cat([query[0, 0, t - 2:t + 3, 1], query[0, 0, t, :1]])
+                      for t in range(2, 10)])
+    z = (qs.unsqueeze(1) - data.unsqueeze(0)) / 0.3
+    ref = torch.logsumexp(-0.5 * (z**2).sum(-1), -1) - math.log(len(data)) \
+        - 6 * math.log(0.3) - 3 * math.log(2 * math.pi)
+    torch.testing.assert_close(lp[0], ref.mean())
+
+
+def test_limb_fk_matches_full_fk_with_start_and_root_correction(model):
+    spec = model.spec_
+    fd = find_feet(spec.skeleton)
+    limbs = Limbs.of(spec, [fd["left"].tip, fd["right"].tip])
+    table = model.sample_tables(1, seconds=1, seed=0)[0].sum(1)[0].double()  # (T, D)
+    T = table.shape[0]
+    off = np.stack([np.linspace(0, 0.1, T), np.linspace(0, -0.2, T), np.linspace(0, 0.3, T)], 1)
+    start = (0.5, -1.0, 0.7)
+    motion = spec.decode(table, 30.0, RootStart(start[0], start[1], math.degrees(start[2])),
+                         root_offset=off)
+    want = motion.positions()[:, list(limbs.joints)]
+    got, _ = limb_kinematics(spec, limbs, table, 30.0, root_offset=torch.as_tensor(off),
+                             start_pose=torch.tensor(start, dtype=torch.float64))
+    np.testing.assert_allclose(got.numpy(), want, atol=1e-9)
+
+
+def test_sole_points_are_the_humanoids_foot_box_corners(walk_35_01):
+    take = walk_35_01.slice(1, 40)
+    skel = take.skeleton
+    hum = build_humanoid(skel)
+    rep = replay(hum, take)
+    rot, trans = skel.local_transforms(torch.as_tensor(take.channels))
+    pos, wrot = skel.forward_kinematics(rot, trans)
+    for side, foot in find_feet(skel).items():
+        so = sole(skel, foot)
+        pts = (pos[:, so.joints] + (wrot[:, so.joints] @ torch.as_tensor(so.local)[..., None])
+               [..., 0]).numpy()
+        g = hum.foot_geoms[side]
+        corners = mujoco_to_bvh(box_corners(rep.geom_xpos[:, g], rep.geom_xmat[:, g],
+                                            hum.model.geom_size[g]))
+        d = np.linalg.norm(pts[:, :, None] - corners[:, None], axis=-1).min(-1)
+        assert d.max() < 1e-9
+
+
+def test_refinement_plants_the_feet(model, refined):
+    res = refined.refinement
+    for fits in res.footfalls:
+        assert fits and max(f.max_mm for f in fits) < 10.0
+        assert np.mean([f.mean_mm for f in fits]) < 2.0
+    hum = build_humanoid(model.spec_.skeleton)
+    for raw, ref, plan in zip(refined.raw, refined.motions, refined.plans, strict=True):
+        a = check(raw, plan=plan.check_steps(), humanoid=hum)
+        b = check(ref, plan=plan.check_steps(), humanoid=hum)
+        assert b["skate_mm"] < 2.0 < a["skate_mm"] / 4
+        assert b["penetrate_mm"] < 0.5 and b["max_penetration_mm"] < 5.0
+        assert b["plan_error_mm"] < 3.0
+    rows = [h for h in res.history if h["stage"] == "main"]
+    assert rows[-1]["pin_max_mm"] < rows[0]["pin_max_mm"] / 10  # the loop did the work
+
+
+def test_refinement_keeps_the_texture(model, refined):
+    """The highest band of the free DOFs keeps its energy (not smoothed away, not noise)."""
+    prob = model.refine_problem(FAST.window)
+    up = prob.upper
+    e_raw = refined.raw_bands[:, -1][..., up].var(dim=1).sum()
+    e_ref = refined.bands[:, -1][..., up].var(dim=1).sum()
+    assert 0.5 < float(e_ref / e_raw) < 1.5
+    low = prob.lower
+    e_raw = refined.raw_bands[:, -1][..., low].var(dim=1).sum()
+    e_ref = refined.bands[:, -1][..., low].var(dim=1).sum()
+    assert 0.3 < float(e_ref / e_raw) < 2.0
+
+
+def test_refinement_is_deterministic_and_per_character(model, refined):
+    again = model.synthesize(2, seconds=3, seed=5, refine=True, refine_params=FAST)
+    assert torch.equal(again.bands, refined.bands)
+    alone = model.synthesize(1, seconds=3, seed=5, refine=True, refine_params=FAST,
+                             first_index=1)
+    np.testing.assert_allclose(alone.motions[0].positions(), refined.motions[1].positions(),
+                               atol=1e-4)
+
+
+def test_refinement_reports_what_it_cannot_reach(model):
+    plan = model.plan("straight", steps=6, seed=0)
+    ff = list(plan.footfalls)
+    f = ff[3]
+    ff[3] = type(f)(f.foot, f.start, f.heel_off, f.end, f.position + np.array([0.0, 0.6]),
+                    f.heading)  # 60 cm further than the step before allows
+    bad = type(plan)(tuple(ff), plan.frames, plan.fps, plan.floor, plan.path, "bad")
+    with pytest.warns(UserWarning, match="missed their targets"):
+        model.sample(1, plan=bad, refine=True, refine_params=FAST)
+    syn = model.synthesize(1, plan=bad, refine=True, refine_params=FAST)
+    missed = syn.refinement.missed()[0]
+    assert any(m.index == 3 for m in missed) and "missed" in syn.refinement.summary()
+
+
+def test_phase_slots_map_labels():
+    labels = torch.tensor([0, 2, 3])
+    np.testing.assert_array_equal(_slots(torch.tensor([[3, 0, 2]]), labels).numpy(), [[2, 0, 1]])
