@@ -13,6 +13,7 @@ from collections.abc import Sequence
 from dataclasses import asdict
 from pathlib import Path
 
+from .._files import atomic_write_text
 from ..errors import PhysicsError
 from ..motion.bvh import read_bvh
 from ..motion.motion import Motion
@@ -33,6 +34,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="samples to draw from --model (default 8)")
     p.add_argument("--seconds", type=float, default=10.0, help="length of each sample (s)")
     p.add_argument("--seed", type=int, default=0, help="seed of the samples")
+    p.add_argument("--refine", action="store_true",
+                   help="check refined samples (feet pinned on their own timelines), not raw")
     p.add_argument("--floor", default="0",
                    help="floor height in metres (BVH y), or 'auto' to estimate it from the "
                         "planted feet (default 0: the file's y = 0)")
@@ -78,12 +81,12 @@ def check_files(paths: Sequence[str | Path], floor: float | str = 0.0,
     return check_motions(motions, floor), notes
 
 
-def sample_motions(model_path: str | Path, n: int, seconds: float, seed: int
-                   ) -> list[Motion]:
-    """``n`` raw samples of a saved StyleModel."""
+def sample_motions(model_path: str | Path, n: int, seconds: float, seed: int,
+                   refine: bool = False) -> list[Motion]:
+    """``n`` samples of a saved StyleModel: raw, or refined on their own timelines."""
     if n < 1:
         raise PhysicsError(f"the number of samples must be at least 1, got {n}")
-    return StyleModel.load(model_path).sample(n, seconds=seconds, seed=seed)
+    return StyleModel.load(model_path).sample(n, seconds=seconds, seed=seed, refine=refine)
 
 
 def check_samples(model_path: str | Path, n: int, seconds: float, seed: int,
@@ -108,14 +111,15 @@ def run(args: argparse.Namespace) -> int:
     samples: list = []
     sample_reports: list[PhysicsReport] = []
     if args.model:
-        samples = sample_motions(args.model, args.samples, args.seconds, args.seed)
+        refine = getattr(args, "refine", False)
+        samples = sample_motions(args.model, args.samples, args.seconds, args.seed, refine)
         fps = getattr(args, "fps", None)
         if fps is not None:
             samples = [m.resample(fps) if abs(m.fps - fps) > 1e-3 * fps else m for m in samples]
         sample_reports = check_motions(samples, floor)
         rows.append(mean_row([r.to_dict() for r in sample_reports],
-                             f"samples (raw, mean of {len(samples)})"))
-        notes.append("refined samples: not available yet (no refinement step in this version)")
+                             f"samples ({'refined' if refine else 'raw'}, mean of "
+                             f"{len(samples)})"))
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     payload = {"floor": floor, "params": asdict(CheckParams()), "rows": rows,
@@ -126,10 +130,11 @@ def run(args: argparse.Namespace) -> int:
             motions, [r.floor_m for r in reports], samples,
             [r.floor_m for r in sample_reports],
             TrackingParams(helper=getattr(args, "dynamic_helper", False)))
-    (out / "footskate.json").write_text(json.dumps(payload, indent=2))
     if not args.no_plots:
         for r in reports + sample_reports:
             plot_report(r, out / f"{r.name}_feet.png")
+    # the JSON last: a run that fails on the way leaves the previous report as it was
+    atomic_write_text(out / "footskate.json", json.dumps(payload, indent=2))
     print(format_table(rows))
     for note in notes:
         print(f"note: {note}")

@@ -11,11 +11,11 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from .._files import atomic_write_text
 from ..errors import BVHError
 from .feet import find_feet
 from .motion import Motion
@@ -341,20 +341,4 @@ def write_bvh(motion: Motion, path: str | os.PathLike) -> Path:
     The file is written to a temporary name beside ``path`` and renamed, so a failure leaves
     no half-written file.
     """
-    target = Path(path)
-    text = format_bvh(motion)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        # mkstemp makes the file private (0600); give it the mode a plain open() would
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, target)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return target
+    return atomic_write_text(path, format_bvh(motion))

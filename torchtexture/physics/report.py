@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._files import atomic_write
 from .checks import CheckParams, PhysicsReport
 from .dynamics import TrackingParams, track_motions
 from .humanoid import SIDES
@@ -88,8 +89,8 @@ def plot_report(report: PhysicsReport, path: str | Path, params: CheckParams | N
     axes[0, 0].legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
+    fmt = path.suffix[1:] or "png"
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=100, format=fmt))
     plt.close(fig)
     return path
 

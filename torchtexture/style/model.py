@@ -11,7 +11,6 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import tempfile
 import warnings
 from collections.abc import Sequence
 from pathlib import Path
@@ -19,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .._files import atomic_write
 from ..analysis.bands import DEFAULT_WAVELET, decompose, max_bands
 from ..analysis.gait import GaitStats
 from ..analysis.phases import PHASE_NAMES, ContactParams, detect_contacts, label_segments
@@ -330,18 +330,8 @@ class StyleModel:
         if target.is_dir():
             raise StyleModelError(f"{target} is a folder: give a file name such as "
                                   f"{target / 'style.pt'}")
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp_name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp",
-                                        dir=target.parent)
-        os.close(fd)
-        tmp = Path(tmp_name)
-        try:
-            torch.save(_wrap(state), tmp)
-            os.replace(tmp, target)
-        finally:
-            if tmp.exists():
-                tmp.unlink()
-        return target
+        payload = _wrap(state)
+        return atomic_write(target, lambda tmp: torch.save(payload, tmp))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> StyleModel:

@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from .._files import atomic_write_text
 from ..analysis.gait import GaitStats, foot_yaw
 from ..analysis.phases import (
     BOTH_FLAT,
@@ -243,15 +244,7 @@ class FootPlan:
         lines.append("}")
         text = "\n".join(lines) + "\n"
         if path is not None:
-            target = Path(path)
-            target.parent.mkdir(parents=True, exist_ok=True)
-            tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
-            try:
-                tmp.write_text(text)
-                os.replace(tmp, target)
-            finally:
-                if tmp.exists():
-                    tmp.unlink()
+            atomic_write_text(path, text)
         return text
 
     @classmethod
