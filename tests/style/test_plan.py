@@ -10,7 +10,7 @@ import pytest
 
 from torchtexture import StyleModel
 from torchtexture.analysis.phases import LEFT_FLAT, LEFT_TOE, RIGHT_FLAT, RIGHT_TOE
-from torchtexture.style.plan import FootPlan, Footfall, PlanError
+from torchtexture.style.plan import Footfall, FootPlan, PlanError
 
 
 @pytest.fixture(scope="module")
