@@ -214,6 +214,7 @@ def export(source: Source | Sequence[Source], out: str | os.PathLike, n: int = 5
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp",
                                 dir=_parent(target)))
     try:
+        _open_mode(tmp)
         (tmp / "walkers").mkdir()
         if plans is not None or plan == "timeline":
             (tmp / "plans").mkdir()
@@ -342,6 +343,13 @@ def _parent(target: Path) -> Path:
     parent = target.absolute().parent
     parent.mkdir(parents=True, exist_ok=True)
     return parent
+
+
+def _open_mode(folder: Path) -> None:
+    """Give a ``mkdtemp`` folder (mode 0700) the mode a plain ``mkdir`` would have."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    folder.chmod(0o777 & ~mask)
 
 
 def _replace_folder(tmp: Path, target: Path) -> None:
