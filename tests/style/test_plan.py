@@ -171,3 +171,15 @@ def test_unreachable_step_and_short_plan_are_refused(model):
         model.plan("straight", steps=0)
     with pytest.raises(PlanError, match="unknown plan"):
         model.plan("zigzag")
+
+
+def test_plans_of_a_style_with_uneven_steps_never_overlap(cmu_path):
+    """The funky walk's step times vary widely: a foot still lands after it lifted off."""
+    from torchtexture import read_bvh
+
+    funky = StyleModel().fit([read_bvh(cmu_path("131_01"))])
+    for seed in range(40):
+        plan = funky.plan("straight", steps=12, seed=1000 + seed)  # validates on creation
+        for foot in ("left", "right"):
+            own = [f for f in plan.footfalls if f.foot == foot]
+            assert all(a.end < b.start for a, b in zip(own, own[1:], strict=False))

@@ -442,6 +442,8 @@ class FootPlan:
             turn = math.radians(stats.toe_out[foot]) * (1 if foot == "left" else -1)
             start = int(round(t_strike[k] * fps))
             end = min(frames, max(start + 2, int(round((t_strike[k] + stance[k]) * fps))))
+            if k + 2 < steps:  # the same foot's next strike: leave it at least 2 frames of swing
+                end = max(start + 1, min(end, int(round(t_strike[k + 2] * fps)) - 2))
             heel_off = start + int(round(stats.flat_fraction * (end - start)))
             ffs.append(Footfall(foot, start, heel_off, end, pos, float(heading[k] + turn)))
         # the root passes over the mid-point of consecutive footfalls at the later strike
