@@ -141,9 +141,8 @@ def test_interrupted_export_leaves_nothing(crowd, tmp_path) -> None:
 
 
 def test_walker_regenerated_alone(crowd, tmp_path, monkeypatch) -> None:
-    """The manifest's command, run as printed, gives walker k again. Walker k does not depend
-    on n (its random stream is (seed, k)); float batching may flip an isolated kernel draw, so
-    the comparison allows centimetres (see test_walker_alone_bit_for_bit)."""
+    """The manifest's command, run as printed, gives walker k again: walker k does not depend
+    on n or the batch (its random stream is (seed, k))."""
     out, manifest, _ = crowd
     entry = manifest["characters"][2]
     argv = shlex.split(entry["regenerate"])
@@ -153,8 +152,7 @@ def test_walker_regenerated_alone(crowd, tmp_path, monkeypatch) -> None:
     assert main(argv[1:]) == 0
     (alone,) = (tmp_path / "again").glob("*.bvh")
     a, b = read_bvh(alone).positions(), read_bvh(out / entry["bvh"]).positions()
-    assert np.abs(a - b).max() < 0.05
-    assert np.abs(a - b).mean() < 0.005
+    np.testing.assert_allclose(a, b, atol=1e-4)
 
 
 def test_bad_input_fails_before_any_work(crowd, takes, tmp_path, cmu_path, capsys) -> None:
