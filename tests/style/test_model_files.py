@@ -118,7 +118,9 @@ def test_failed_save_keeps_the_earlier_file(walk_35_01, tmp_path, monkeypatch, f
 
     if failure == "read-only folder":
         if os.geteuid() == 0:
-            monkeypatch.setattr(model_mod.tempfile, "mkstemp", _refuse)
+            import torchtexture._files as files_mod  # where style models are written from
+
+            monkeypatch.setattr(files_mod.tempfile, "mkstemp", _refuse)
         else:
             tmp_path.chmod(0o500)
     else:
