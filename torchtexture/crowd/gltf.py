@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pygltflib as g
 
+from .._files import atomic_write
 from ..motion.motion import Motion
 from ..motion.skeleton import Skeleton
 
@@ -334,15 +335,8 @@ class _Builder:
         blob = b"".join(self.parts)
         self.gltf.buffers[0].byteLength = len(blob)
         self.gltf.set_binary_blob(blob)
-        path = Path(path)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        try:
-            with open(tmp, "wb") as f:
-                f.writelines(self.gltf.save_to_bytes())
-            os.replace(tmp, path)
-        finally:
-            tmp.unlink(missing_ok=True)
-        return path
+        return atomic_write(path, lambda tmp: tmp.write_bytes(b"".join(
+            self.gltf.save_to_bytes())))
 
 
 def _bone_prisms(sk: Skeleton) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

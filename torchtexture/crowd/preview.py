@@ -23,6 +23,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
+from .._files import atomic_write
 from ..motion.motion import Motion
 
 __all__ = ["render_preview"]
@@ -83,7 +84,7 @@ def render_preview(
     png = Path(path_png)
     scene = _Scene(len(motions), lo, hi, (11.0, 7.0), lw=_linewidth(len(motions), 2.2))
     scene.draw([p[0] for p in poses], bones, heads, f"{len(motions)} walkers   t = {still_t:.2f} s")
-    _atomic(png, lambda tmp: scene.fig.savefig(tmp, format="png", dpi=100))
+    atomic_write(png, lambda tmp: scene.fig.savefig(tmp, format="png", dpi=100))
 
     gif = None
     if gif_times is not None:
@@ -99,7 +100,7 @@ def render_preview(
                     anim.draw([p[k] for p in poses], bones, heads, f"t = {t:.1f} s")
                     writer.grab_frame()
 
-        _atomic(gif, write, suffix=".gif")
+        atomic_write(gif, write, suffix=".tmp.gif")
     return png, gif
 
 
@@ -193,12 +194,3 @@ class _Scene:
             c = 0.35 * pos[h[0]] + 0.65 * pos[h[1]]
             hd._offsets3d = ([c[0]], [c[1]], [c[2]])
         self.title.set_text(title)
-
-
-def _atomic(path: Path, write, suffix: str = ".png") -> None:
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{suffix}")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
