@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
-from .features import ROOT_DERIVED, FeatureSpec, RootStart
+from .features import FeatureSpec, RootStart
 from .skeleton import axis_rotation, euler_to_matrix, forward_kinematics
 
 
@@ -100,4 +100,4 @@ def limb_kinematics(spec: FeatureSpec, limbs: Limbs, table: torch.Tensor, fps: f
     return pos, wrot
 
 
-__all__ = ["ROOT_DERIVED", "Limbs", "limb_kinematics"]
+__all__ = ["Limbs", "limb_kinematics"]

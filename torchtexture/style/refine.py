@@ -29,6 +29,7 @@ term are exact and chunked (:mod:`~torchtexture.style.window_density`).
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -341,8 +342,6 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         :class:`RefineResult`; the characters are independent of each other (a character's
         result does not depend on the others in the batch).
     """
-    import time
-
     t0 = time.perf_counter()
     p = params or RefineParams()
     B, K, T, D = bands.shape

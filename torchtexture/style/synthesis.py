@@ -22,7 +22,7 @@ from ..analysis.gait import GaitStats, foot_yaw, gait_statistics
 from ..analysis.phases import phase_progress
 from ..motion.features import ROOT_DERIVED, RootStart
 from ..motion.feet import find_feet
-from ..motion.limbs import Limbs, limb_kinematics
+from ..motion.limbs import Limbs
 from ..motion.motion import Motion
 from ..motion.soles import flat_foot, sole
 from .plan import SIDES, FootPlan, PlanError, left_sign, plan_labels_for
@@ -309,5 +309,5 @@ def to_motions(model, bands: torch.Tensor, starts: torch.Tensor,
     return out
 
 
-__all__ = ["Synthesis", "character_generators", "character_seed", "synthesize",
-           "refine_problem", "limb_kinematics"]
+__all__ = ["Synthesis", "character_generators", "character_seed", "refine_problem",
+           "synthesize"]
