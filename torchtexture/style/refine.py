@@ -181,7 +181,7 @@ class Targets:
     ``tether_mask`` ``(B, T, 2, P)`` and ``tether_radius`` ``(B, T, 2)``: near a footfall, how
     far a point may be from where it lands or lifted off; ``low`` ``(B, T, 2)`` the least
     height of each foot's sole points, ``planted`` ``(B, T, 2)`` bool, ``path`` ``(B, T, 3)``
-    or ``None`` and ``has_path`` ``(B,)``; ``footfall`` ``(B, T, 2)`` footfall index or -1."""
+    or ``None`` and ``has_path`` ``(B,)``."""
 
     target: torch.Tensor
     pin: torch.Tensor
@@ -192,7 +192,6 @@ class Targets:
     planted: torch.Tensor
     path: torch.Tensor
     has_path: torch.Tensor
-    footfall: torch.Tensor
 
 
 def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefineParams,
@@ -211,7 +210,6 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
     tradius = np.zeros((B, T, 2))
     low = np.zeros((B, T, 2))
     planted = np.zeros((B, T, 2), bool)
-    footfall = np.full((B, T, 2), -1, dtype=np.int64)
     path = np.zeros((B, T, 3))
     has_path = np.zeros(B, bool)
     for b, plan in enumerate(plans):
@@ -225,7 +223,7 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
             near = np.zeros(T, bool)
             adjacent = np.zeros(T, bool)
             ball = geom.soles[s].ball
-            for k, f in enumerate(plan.footfalls):
+            for f in plan.footfalls:
                 if f.foot != s:
                     continue
                 a, e = f.start, f.end
@@ -245,7 +243,6 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
                             tmask[b, t, i] = pin[b, t_ref, i]
                             tradius[b, t, i] = r
                 planted[b, a:e, i] = True
-                footfall[b, a:e, i] = k
                 m = params.clearance_frames
                 near[max(0, a - m):min(T, e + m)] = True
                 adjacent[max(0, a - 1):a] = True
@@ -270,7 +267,7 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
 
     return Targets(t(target), torch.as_tensor(pin), t(tether), torch.as_tensor(tmask),
                    t(tradius), t(low), torch.as_tensor(planted), t(path),
-                   torch.as_tensor(has_path), torch.as_tensor(footfall))
+                   torch.as_tensor(has_path))
 
 
 @dataclass(frozen=True)
