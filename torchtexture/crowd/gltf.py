@@ -28,6 +28,7 @@ import pygltflib as g
 from .._files import atomic_write
 from ..motion.motion import Motion
 from ..motion.skeleton import Skeleton
+from .transform import as_motions
 
 __all__ = ["read_gltf_summary", "write_gltf"]
 
@@ -60,12 +61,7 @@ def write_gltf(
         ValueError: no motions, motions at different frame rates, or bad ``names`` /
             ``floor_size``.
     """
-    motions = list(motions)
-    if not motions:
-        raise ValueError("write_gltf needs at least one Motion, got an empty sequence")
-    for i, m in enumerate(motions):
-        if not isinstance(m, Motion):
-            raise TypeError(f"motions[{i}] is a {type(m).__name__}, expected a Motion")
+    motions = as_motions(motions, "write_gltf")
     fps = float(motions[0].fps)
     for i, m in enumerate(motions):
         if abs(m.fps - fps) > 1e-6 * fps:

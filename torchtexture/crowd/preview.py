@@ -25,6 +25,7 @@ from mpl_toolkits.mplot3d.art3d import Line3DCollection
 
 from .._files import atomic_write
 from ..motion.motion import Motion
+from .transform import as_motions
 
 __all__ = ["render_preview"]
 
@@ -58,12 +59,7 @@ def render_preview(
     Raises:
         ValueError: no motions, or a non-positive ``seconds`` / ``fps`` / negative ``time``.
     """
-    motions = list(motions)
-    if not motions:
-        raise ValueError("render_preview needs at least one Motion, got an empty sequence")
-    for i, m in enumerate(motions):
-        if not isinstance(m, Motion):
-            raise TypeError(f"motions[{i}] is a {type(m).__name__}, expected a Motion")
+    motions = as_motions(motions, "render_preview")
     if time is not None and time < 0:
         raise ValueError(f"time must be >= 0 seconds, got {time}")
     if not seconds > 0 or not fps > 0:

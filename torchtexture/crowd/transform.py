@@ -47,3 +47,15 @@ def _missing(order: str) -> str:
 def _padded(angles: np.ndarray, order: str) -> np.ndarray:
     """Angles ``(T, len(order))`` padded with zeros for the axes the joint lacks."""
     return np.concatenate([angles, np.zeros((len(angles), 3 - len(order)))], axis=1)
+
+
+def as_motions(motions, caller: str) -> list[Motion]:
+    """``motions`` as a non-empty list of :class:`Motion` (``caller`` names the function in
+    the errors): ``ValueError`` when empty, ``TypeError`` for anything that is not a Motion."""
+    motions = list(motions)
+    if not motions:
+        raise ValueError(f"{caller} needs at least one Motion, got an empty sequence")
+    for i, m in enumerate(motions):
+        if not isinstance(m, Motion):
+            raise TypeError(f"motions[{i}] is a {type(m).__name__}, expected a Motion")
+    return motions
