@@ -88,6 +88,25 @@ def test_from_timeline_reads_footfalls_from_phases():
     assert r.heading == pytest.approx(0.1)
 
 
+def test_from_timeline_lifts_a_heel_the_sample_lifts():
+    """A heel rising over 1 cm in the second half of its flat part rolls the foot onto its toe
+    from there on: one footfall still, flat for less long; a rise in the first half (landing)
+    changes nothing."""
+    lab = np.array([RIGHT_FLAT] * 10 + [RIGHT_TOE] * 3 + [LEFT_FLAT] * 9 + [LEFT_TOE] * 4)
+    T = len(lab)
+    centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
+    yaw = {"left": np.zeros(T), "right": np.zeros(T)}
+    heel = {"left": np.zeros(T), "right": np.zeros(T)}
+    heel["right"][7:10] = [0.004, 0.012, 0.03]  # rises at frame 8, the flat part is 0..9
+    heel["left"][13:15] = 0.05  # the landing: first half of the left's flat part 13..21
+    plan = FootPlan.from_timeline(lab, centre, yaw, 30.0, heel_height=heel)
+    r, left = plan.footfalls
+    assert (r.foot, r.start, r.heel_off, r.end) == ("right", 0, 8, 13)
+    assert (left.foot, left.start, left.heel_off, left.end) == ("left", 13, 22, 26)
+    plain = FootPlan.from_timeline(lab, centre, yaw, 30.0)
+    assert plain.footfalls[0].heel_off == 10
+
+
 def test_from_motion_finds_the_takes_steps(model, walk_35_01):
     take = model.prepare(walk_35_01)
     plan = FootPlan.from_motion(take)

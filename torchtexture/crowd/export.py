@@ -249,7 +249,14 @@ def synthesize_walkers(model: StyleModel, indices: range, seconds: float, seed: 
                        plans: Sequence[FootPlan] | None, placements: Sequence[Placement],
                        params: RefineParams) -> list[Walker]:
     """Characters ``indices`` (consecutive) of ``seed``, refined along their plans (or their
-    own timelines, then placed rigidly)."""
+    own timelines, then placed rigidly).
+
+    A plan is refined as its file will read back (``FootPlan.from_json`` of its
+    ``to_json``, positions to the micrometre): the manifest's ``torchtexture sample --plan
+    plans/….json`` then starts from the very same numbers. Refinement is a non-convex
+    optimisation; a micrometre in a target can move a foot by millimetres."""
+    if plans is not None:
+        plans = [FootPlan.from_json(pl.to_json()) for pl in plans]
     syn = model.synthesize(len(indices), seconds=seconds, seed=seed,
                            plan=None if plans is None else list(plans), refine=True,
                            refine_params=params, first_index=indices.start, progress=False)

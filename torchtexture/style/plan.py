@@ -357,20 +357,36 @@ class FootPlan:
     @classmethod
     def from_timeline(cls, labels: np.ndarray, centre: Mapping[str, np.ndarray],
                       yaw: Mapping[str, np.ndarray], fps: float, floor: float = 0.0,
-                      overlap: int = 0, name: str = "timeline") -> FootPlan:
+                      overlap: int = 0, name: str = "timeline",
+                      heel_height: Mapping[str, np.ndarray] | None = None,
+                      heel_lift: float = 0.01) -> FootPlan:
         """Footfalls from a phase timeline (e.g. a raw sample's) and where its feet are.
 
         A foot is down with its heel in its own flat phase (and "both flat"), on its toe in its
         toe phase and for ``overlap`` frames after it (the trailing toe of double support).
+        With ``heel_height``, a heel that rises more than ``heel_lift`` above its lowest in the
+        second half of a flat part is lifted from there on: the foot rolls onto its toe when
+        the sample's own heel leaves the floor, not only when its phase says so.
 
         Args:
             labels: ``(T,)`` phase labels.
             centre: per foot ``(T, 2)`` foot centre ``(x, z)``; yaw: per foot ``(T,)`` (rad).
+            heel_height: per foot ``(T,)`` height of the back of the heel (m).
         """
         labels = np.asarray(labels)
         heel = {"left": np.isin(labels, (LEFT_FLAT, BOTH_FLAT)),
                 "right": np.isin(labels, (RIGHT_FLAT, BOTH_FLAT))}
         toe = {"left": labels == LEFT_TOE, "right": labels == RIGHT_TOE}
+        if heel_height is not None:
+            for s in SIDES:
+                h = np.asarray(heel_height[s], dtype=np.float64)
+                for _, a, b in [seg for seg in label_segments(heel[s].astype(np.int64))
+                                if seg[0]]:
+                    mid = a + (b - a + 1) // 2
+                    up = np.flatnonzero(h[mid:b] > h[a:b].min() + heel_lift)
+                    if len(up):
+                        heel[s][mid + int(up[0]):b] = False
+                        toe[s][mid + int(up[0]):b] = True
         for s in SIDES:
             down = heel[s] | toe[s]
             ext = down.copy()

@@ -1,26 +1,31 @@
 """§3.2.2 refinement: one Adam loop on the style log-likelihood and the foot constraints.
 
 The variables are corrections to the sampled band values of the DOFs that carry the feet
-(the root's and both legs'), in units of each band's spread, plus a per-frame correction of
-the root's planar position and heading. The root path integrates velocities and yaw rate, so
-a plant at frame ``t`` would depend on every earlier frame; instead the feet move the path
-only through the per-frame correction (gradients stay local), while the velocities keep the
-style's own values under the soft term. One objective, for every character at once::
+(the root's and both legs'), in units of each band's spread, plus a correction of the root's
+planar position and heading: a value per frame plus coarse control points every 4, 16 and 64
+frames (linear between), so a drift is corrected in a few steps. The root path integrates
+velocities and yaw rate, so a plant at frame ``t`` would depend on every earlier frame;
+instead the feet move the path only through this correction (gradients stay local), while
+the velocities keep the style's own values under the soft term. One objective, for every
+character at once::
 
     loss = soft · (−mean log-likelihood of every DOF's band windows)           (the style)
          + hard(i) · (plant + floor + clearance)                                (the feet)
+         + hard(i) · accel                                                      (the root)
          + smooth · ‖second difference of the corrections‖² + path · ‖root − plan path‖²
 
 *plant*: every sole point a footfall stands on — all of them while the heel is down, the toe
 box's while it is up — at its planned place on the floor (:mod:`~torchtexture.motion.soles`:
 the corners of the MuJoCo humanoid's foot boxes, so what is pinned is what the check
-measures). *floor*: no sole point below the floor at any frame. *clearance*: a foot that is
-not down stays ``approach_height`` above the floor on the frames next to its footfalls and
-``clearance`` above it further away. The hard weight grows geometrically over the first part
-of the loop while the step size decays; a character stops moving when its feet are within
-``tolerance`` of every target. Then a last pass, as the paper's, moves only the free leg and
-the upper body (soft term, floor and clearance): the root and a planted leg are frozen
-wherever a foot is down, so planted feet stay where the main loop put them.
+measures). *accel*: the root's horizontal acceleration above ``root_accel`` (the per-frame
+root correction may not jerk the pelvis to reach a foot). *floor*: no sole point below the
+floor at any frame. *clearance*: a foot that is not down stays ``approach_height`` above
+the floor on the frames next to its footfalls and ``clearance`` above it further away. The
+hard weight grows geometrically over the first part of the loop while the step size decays;
+a character stops moving when its feet are within ``tolerance`` of every target. Then a last
+pass, as the paper's, moves only the free leg and the upper body (soft term, floor and
+clearance): the root and a planted leg are frozen wherever a foot is down, so planted feet
+stay where the main loop put them.
 
 Everything is batched over characters × bands × DOFs × frames; the kernel sums of the soft
 term are exact and chunked (:mod:`~torchtexture.style.window_density`).
@@ -71,13 +76,21 @@ class RefineParams:
             and no sole point is below the floor by more than this.
         miss: a footfall whose worst pinned point is further than this is reported missed.
         window: frames either side in the soft term's densities (paper: 8).
+        betas, eps: Adam's.
+        offset_levels: time scales (frames) of the root offset's variables: 1 is a value per
+            frame; ``s > 1`` a control point every ``s`` frames, linear between. A drift of
+            the root to correct over a second then moves a few coarse variables, not every
+            frame's one Adam step at a time.
+        root_accel: the root's horizontal acceleration (m/s²) above which the hard terms
+            penalise it (real normal walks at 30 fps: 5–14 at most), so feet are not reached
+            by jerking the pelvis.
     """
 
     iterations: int = 150
-    min_iterations: int = 50
+    min_iterations: int = 30
     final_iterations: int = 30
     lr: float = 0.05
-    lr_end: float = 0.002
+    lr_end: float = 0.01
     soft: float = 1.0
     hard: tuple[float, float] = (10.0, 3000.0)
     ramp: float = 0.3
@@ -90,9 +103,13 @@ class RefineParams:
     clearance_frames: int = 3
     landing_frames: int = 3
     landing_speed: float = 0.4
-    tolerance: float = 0.002
+    tolerance: float = 0.003
     miss: float = 0.005
     window: int = 4
+    root_accel: float = 8.0
+    betas: tuple[float, float] = (0.9, 0.999)
+    eps: float = 1e-8
+    offset_levels: tuple[int, ...] = (1, 4, 16, 64)
 
 
 @dataclass(frozen=True)
@@ -356,8 +373,18 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     std = prob.band_std.to(dtype)
     z_low = torch.zeros(B, K, T, len(lower), dtype=dtype, requires_grad=True)
     z_up = torch.zeros(B, K, T, len(upper), dtype=dtype, requires_grad=True)
-    off = torch.zeros(B, T, 3, dtype=dtype, requires_grad=True)
+    # the root offset at several time scales: per frame, and linear between control points
+    # every s frames, so a drift to correct over a second moves a few coarse variables
+    # instead of every frame's by one Adam step at a time
+    levels = tuple(int(s_) for s_ in p.offset_levels)
+    offs = [torch.zeros(B, (T - 1) // s_ + 2 if s_ > 1 else T, 3, dtype=dtype,
+                        requires_grad=True) for s_ in levels]
+    interp = []
+    for s_ in levels:
+        t_ = torch.arange(T)
+        interp.append((t_ // s_, ((t_ % s_).to(dtype) / s_).view(1, T, 1)))
     OFF_UNIT = 0.05  # m and rad
+    fps2 = float(prob.fps) ** 2
     start_pose = None if starts is None else starts.to(dtype)
     floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
     history: list[dict] = []
@@ -366,12 +393,27 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         x = raw.clone()
         x[..., lower] = raw[..., lower] + z_low * std[:, lower].view(1, K, 1, -1)
         x[..., upper] = raw[..., upper] + z_up * std[:, upper].view(1, K, 1, -1)
-        return x, off * OFF_UNIT
+        return x, offset() * OFF_UNIT
 
-    def frames_subset() -> torch.Tensor:
+    def offset() -> torch.Tensor:
+        total = offs[0] if levels[0] == 1 else None
+        for s_, v, (i0, fr) in zip(levels, offs, interp, strict=True):
+            if s_ == 1:
+                continue
+            part = v[:, i0] * (1 - fr) + v[:, i0 + 1] * fr
+            total = part if total is None else total + part
+        return total
+
+    def frames_subset(who: torch.Tensor | None = None) -> torch.Tensor:
+        """``(B, T)`` frames the soft term scores this step: a fresh random subset for each
+        character in ``who`` (default all), none for the others — a character's stream
+        advances only on its own steps, so it does not depend on when the others stop."""
         if p.soft_frames >= 1.0:
-            return torch.ones(B, T, dtype=torch.bool)
-        return torch.stack([torch.rand(T, generator=g) < p.soft_frames for g in gens])
+            full = torch.ones(B, T, dtype=torch.bool)
+            return full if who is None else full & who.unsqueeze(1)
+        return torch.stack([torch.rand(T, generator=g) < p.soft_frames
+                            if who is None or bool(who[b]) else torch.zeros(T, dtype=torch.bool)
+                            for b, g in enumerate(gens)])
 
     def terms(x: torch.Tensor, o: torch.Tensor, density: WindowDensity,
               use: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -393,19 +435,24 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         soft = -density.log_prob(x, slot, prog, use)
         smooth = (_second_diff(z_low, 2).mean((1, 2, 3)) +
                   _second_diff(z_up, 2).mean((1, 2, 3)) +
-                  _second_diff(off, 1).mean((1, 2)) * (OFF_UNIT / 0.01) ** 2)
+                  _second_diff(o / OFF_UNIT, 1).mean((1, 2)) * (OFF_UNIT / 0.01) ** 2)
         root_xz = pos[..., 0, :][..., [0, 2]]
+        # the root's own acceleration stays within the style's: the per-frame offset may not
+        # make the pelvis jump to reach a foot
+        acc = (root_xz[:, 2:] - 2 * root_xz[:, 1:-1] + root_xz[:, :-2]).norm(dim=-1) * fps2
+        accel = torch.relu(acc - p.root_accel).pow(2).mean(-1) if T > 2 else floors * 0.0
         path_err = ((root_xz - tg.path[..., :2]).pow(2).sum(-1).mean(-1) / 0.1**2
                     * tg.has_path.to(dtype))
         with torch.no_grad():
             pin_err = torch.where(tg.pin, err.sqrt(), torch.zeros_like(err)).amax((1, 2, 3))
             below_max = below.amax((1, 2, 3))
         return {"soft": soft, "plant": plant, "floor": floor, "smooth": smooth,
-                "path": path_err, "pin_max": pin_err, "below_max": below_max, "err": err}
+                "path": path_err, "accel": accel, "pin_max": pin_err, "below_max": below_max,
+                "err": err}
 
     def record(stage: str, i: int, tm: dict, w_hard: float) -> dict:
         row = {"stage": stage, "iteration": i, "hard_weight": w_hard}
-        for k in ("soft", "plant", "floor", "smooth", "path"):
+        for k in ("soft", "plant", "floor", "accel", "smooth", "path"):
             row[k] = float(tm[k].detach().mean())
         row["pin_max_mm"] = 1e3 * float(tm["pin_max"].max())
         row["below_max_mm"] = 1e3 * float(tm["below_max"].max())
@@ -415,12 +462,12 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         return row
 
     # ----------------------------------------------------------------- main loop
-    opt = torch.optim.Adam([z_low, off], lr=p.lr)
+    opt = torch.optim.Adam([z_low, *offs], lr=p.lr, betas=p.betas, eps=p.eps)
     active = torch.ones(B, dtype=torch.bool)
     iters = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=bool)
     n_ramp = max(1, int(p.ramp * p.iterations))
-    frozen_z, frozen_o = z_low.detach().clone(), off.detach().clone()
+    frozen_z, frozen_o = z_low.detach().clone(), [v.detach().clone() for v in offs]
     bar = tqdm(total=p.iterations + p.final_iterations, desc="refining", unit="step",
                disable=not show_progress, leave=False)
     for i in range(p.iterations):
@@ -430,22 +477,24 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         for group in opt.param_groups:
             group["lr"] = lr
         x, o = assemble()
-        tm = terms(x, o, prob.density_lower, frames_subset())
-        per_char = (p.soft * tm["soft"] + w_hard * (tm["plant"] + tm["floor"]) +
+        tm = terms(x, o, prob.density_lower, frames_subset(active))
+        per_char = (p.soft * tm["soft"] + w_hard * (tm["plant"] + tm["floor"] + tm["accel"]) +
                     p.smooth * tm["smooth"] + p.path * tm["path"])
         opt.zero_grad(set_to_none=True)
         (per_char * active.to(dtype)).sum().backward()
         with torch.no_grad():
             mask = active.to(dtype)
             z_low.grad *= mask.view(B, 1, 1, 1)
-            off.grad *= mask.view(B, 1, 1)
+            for v in offs:
+                v.grad *= mask.view(B, 1, 1)
         opt.step()
         with torch.no_grad():  # a stopped character keeps its values (Adam has momentum)
             still = ~active
             z_low[still] = frozen_z[still]
-            off[still] = frozen_o[still]
             frozen_z[active] = z_low[active]
-            frozen_o[active] = off[active]
+            for v, f in zip(offs, frozen_o, strict=True):
+                v[still] = f[still]
+                f[active] = v[active]
         iters[active.numpy()] += 1
         row = record("main", i, tm, w_hard)
         bar.update(1)
@@ -469,11 +518,11 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     free_low = free_low.unsqueeze(1)  # (B, 1, T, S_l)
     w_hard = p.hard[1]
     if p.final_iterations > 0:
-        opt2 = torch.optim.Adam([z_low, z_up], lr=p.lr * 0.5)
+        opt2 = torch.optim.Adam([z_low, z_up], lr=p.lr * 0.5, betas=p.betas, eps=p.eps)
         for i in range(p.final_iterations):
             x, o = assemble()
             tm = terms(x, o, prob.density_all, frames_subset())
-            per_char = (p.soft * tm["soft"] + w_hard * (tm["floor"] + tm["plant"]) +
+            per_char = (p.soft * tm["soft"] + w_hard * (tm["floor"] + tm["plant"] + tm["accel"]) +
                         p.smooth * tm["smooth"])
             opt2.zero_grad(set_to_none=True)
             per_char.sum().backward()
