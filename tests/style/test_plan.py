@@ -107,6 +107,30 @@ def test_from_timeline_lifts_a_heel_the_sample_lifts():
     assert plain.footfalls[0].heel_off == 10
 
 
+def test_from_timeline_ends_a_footfall_when_the_toe_pushes_off():
+    lab = np.array([RIGHT_FLAT] * 10 + [RIGHT_TOE] * 6 + [LEFT_FLAT] * 9 + [LEFT_TOE] * 4)
+    T = len(lab)
+    centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
+    yaw = {"left": np.zeros(T), "right": np.zeros(T)}
+    toe = {"left": np.zeros(T), "right": np.zeros(T)}
+    toe["right"][13:16] = [0.02, 0.05, 0.08]  # 5 cm up at frame 14: pushed off
+    plan = FootPlan.from_timeline(lab, centre, yaw, 30.0, toe_height=toe)
+    r, left = plan.footfalls
+    assert (r.start, r.heel_off, r.end) == (0, 10, 14)
+    assert (left.start, left.heel_off, left.end) == (16, 25, 29)
+
+
+def test_tidied_merges_near_footfalls_and_drops_taps():
+    ffs = (Footfall("right", 0, 8, 10, np.array([0.0, 0.0]), 0.0),
+           Footfall("left", 4, 5, 6, np.array([0.2, 0.3]), 0.0),  # a 2-frame tap: dropped
+           Footfall("right", 11, 14, 20, np.array([0.01, 0.0]), 0.1),  # 1 frame after: merged
+           Footfall("left", 20, 26, 30, np.array([0.2, 0.6]), 0.0))
+    plan = FootPlan(ffs, 30, 30.0).tidied()
+    got = [(f.foot, f.start, f.heel_off, f.end) for f in plan.footfalls]
+    assert got == [("right", 0, 14, 20), ("left", 20, 26, 30)]
+    np.testing.assert_allclose(plan.footfalls[0].position, [0.0, 0.0])  # the longer one's
+
+
 def test_from_motion_finds_the_takes_steps(model, walk_35_01):
     take = model.prepare(walk_35_01)
     plan = FootPlan.from_motion(take)

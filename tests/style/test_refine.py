@@ -109,10 +109,7 @@ def test_refinement_plants_the_feet(model, refined):
         b = check(ref, plan=plan.check_steps(), humanoid=hum)
         assert b["skate_mm"] < 2.0 < a["skate_mm"] / 4
         assert b["penetrate_mm"] < 0.5 and b["max_penetration_mm"] < 5.0
-        # the check's plan error is the ankle–toe midpoint's distance from the planned centre,
-        # which for a timeline plan is the raw sample's mean midpoint over the flat part: a
-        # few mm of it are the toe's bend, not a slide (the pins themselves are within 3 mm)
-        assert b["plan_error_mm"] < 4.0
+        assert b["plan_error_mm"] < 3.0
     rows = [h for h in res.history if h["stage"] == "main"]
     assert rows[-1]["pin_max_mm"] < rows[0]["pin_max_mm"] / 10  # the loop did the work
 

@@ -192,14 +192,14 @@ class FootPlan:
         return out
 
     def check_steps(self) -> list[PlannedStep]:
-        """Footfalls as the check measures them: the flat part (heel down) of each, or the
-        whole footfall where it never is flat, at its planned centre."""
-        out = []
-        for f in self.footfalls:
-            end = f.heel_off if f.heel_off > f.start else f.end
-            out.append(PlannedStep(f.foot, f.start, end,
-                                   np.array([f.position[0], self.floor, f.position[1]])))
-        return out
+        """Footfalls as the check measures them: the flat part (heel down) of each, at its
+        planned centre. A footfall on the toe only (e.g. a take that starts mid push-off) is
+        left out: the centre — the midpoint of ankle and toe — moves as the foot pivots on
+        its toe, so its distance from the plan says nothing about a slide; its pinned points
+        are still in the refinement's own footfall errors."""
+        return [PlannedStep(f.foot, f.start, f.heel_off,
+                            np.array([f.position[0], self.floor, f.position[1]]))
+                for f in self.footfalls if f.heel_off > f.start]
 
     def shifted(self, dx: float = 0.0, dz: float = 0.0, turn: float = 0.0) -> FootPlan:
         """The plan turned by ``turn`` rad about the origin, then moved by ``(dx, dz)`` m."""
@@ -359,19 +359,24 @@ class FootPlan:
                       yaw: Mapping[str, np.ndarray], fps: float, floor: float = 0.0,
                       overlap: int = 0, name: str = "timeline",
                       heel_height: Mapping[str, np.ndarray] | None = None,
-                      heel_lift: float = 0.01) -> FootPlan:
+                      heel_lift: float = 0.01,
+                      toe_height: Mapping[str, np.ndarray] | None = None,
+                      toe_lift: float = 0.04) -> FootPlan:
         """Footfalls from a phase timeline (e.g. a raw sample's) and where its feet are.
 
         A foot is down with its heel in its own flat phase (and "both flat"), on its toe in its
         toe phase and for ``overlap`` frames after it (the trailing toe of double support).
         With ``heel_height``, a heel that rises more than ``heel_lift`` above its lowest in the
         second half of a flat part is lifted from there on: the foot rolls onto its toe when
-        the sample's own heel leaves the floor, not only when its phase says so.
+        the sample's own heel leaves the floor, not only when its phase says so. With
+        ``toe_height``, a footfall ends where its toe rises more than ``toe_lift`` above the
+        lowest it was in the footfall: the sample has pushed off.
 
         Args:
             labels: ``(T,)`` phase labels.
             centre: per foot ``(T, 2)`` foot centre ``(x, z)``; yaw: per foot ``(T,)`` (rad).
             heel_height: per foot ``(T,)`` height of the back of the heel (m).
+            toe_height: per foot ``(T,)`` height of the lowest point of the toe (m).
         """
         labels = np.asarray(labels)
         heel = {"left": np.isin(labels, (LEFT_FLAT, BOTH_FLAT)),
@@ -393,6 +398,15 @@ class FootPlan:
             for _, _a, b in [seg for seg in label_segments(down.astype(np.int64)) if seg[0]]:
                 ext[b:b + overlap] = True
             toe[s] = ext & ~heel[s]
+            if toe_height is not None:
+                h = np.asarray(toe_height[s], dtype=np.float64)
+                for _, a, b in [seg for seg in label_segments(ext.astype(np.int64)) if seg[0]]:
+                    lowest = h[a:b].min()
+                    for _, c, e in [seg for seg in label_segments(toe[s][a:b].astype(np.int64))
+                                    if seg[0]]:
+                        up = np.flatnonzero(h[a + c:a + e] > lowest + toe_lift)
+                        if len(up):
+                            toe[s][a + c + int(up[0]):a + e] = False
             # a toe part belongs to the footfall before it: drop heel frames after a toe part
             # within one contact run, so each run is flat first and then on the toe
             for _, a, b in [seg for seg in label_segments(ext.astype(np.int64)) if seg[0]]:
@@ -516,6 +530,32 @@ class FootPlan:
                     for f in self.footfalls if f.start < frames)
         path = None if self.path is None else self.path[:frames]
         return replace(self, footfalls=ffs, frames=int(frames), path=path)
+
+    def tidied(self, min_frames: int = 3, merge_gap: int = 2) -> FootPlan:
+        """The plan without touch-downs no foot could be pinned for.
+
+        Footfalls of one foot less than ``merge_gap`` frames apart (the foot barely left the
+        floor) become one, standing where the longer of them stood; then footfalls shorter
+        than ``min_frames`` frames (a toe tap of a frame or two) are dropped — that foot is
+        free there. Meant for timelines sampled in a style whose phases flicker (the funky
+        walk's do), where such footfalls cannot all be met.
+        """
+        out = []
+        for side in SIDES:
+            own = sorted((f for f in self.footfalls if f.foot == side), key=lambda f: f.start)
+            merged: list[Footfall] = []
+            for f in own:
+                if merged and f.start - merged[-1].end < merge_gap:
+                    prev = merged[-1]
+                    keep = prev if prev.end - prev.start >= f.end - f.start else f
+                    heel_off = f.heel_off if f.heel_off > f.start else prev.heel_off
+                    merged[-1] = Footfall(side, prev.start, max(heel_off, prev.start), f.end,
+                                          keep.position, keep.heading)
+                else:
+                    merged.append(f)
+            out += [f for f in merged if f.end - f.start >= min_frames]
+        out.sort(key=lambda f: (f.start, f.foot))
+        return replace(self, footfalls=tuple(out))
 
     def renamed(self, name: str) -> FootPlan:
         return replace(self, name=name)

@@ -90,9 +90,9 @@ class RefineParams:
     min_iterations: int = 30
     final_iterations: int = 30
     lr: float = 0.05
-    lr_end: float = 0.01
+    lr_end: float = 0.02
     soft: float = 1.0
-    hard: tuple[float, float] = (10.0, 3000.0)
+    hard: tuple[float, float] = (10.0, 10000.0)
     ramp: float = 0.3
     smooth: float = 1.0
     path: float = 1.0

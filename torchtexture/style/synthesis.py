@@ -191,11 +191,12 @@ def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> li
     fd = find_feet(skel, model.feet)
     overlap = int(round(model.gait_.overlap * model.fps))
     flat = {s: flat_foot(skel, fd[s]) for s in SIDES}
-    back = {}  # the back corners of each heel box: joint, local points (2, 3)
+    back, ball = {}, {}  # the heel box's back corners, the ball points: joint, local (n, 3)
     for s in SIDES:
         so = sole(skel, fd[s])
         sel = (np.asarray(so.part) == "heel") & ~np.asarray(so.front, bool)
         back[s] = (int(so.joints[sel][0]), so.local[sel])
+        ball[s] = (int(so.joints[so.ball][0]), so.local[so.ball])
     plans = []
     for m, lab in zip(motions, phases, strict=True):
         rot, trans = skel.local_transforms(torch.as_tensor(m.channels))
@@ -203,10 +204,13 @@ def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> li
         pos, wrot = pos.numpy(), wrot.numpy()
         centre = {s: 0.5 * (pos[:, fd[s].ankle] + pos[:, fd[s].toe])[:, [0, 2]] for s in SIDES}
         yaw = {s: foot_yaw(wrot[:, fd[s].ankle], flat[s].forward) for s in SIDES}
-        heel = {s: (pos[:, j, None] + np.einsum("tij,pj->tpi", wrot[:, j], loc))[..., 1].min(-1)
-                for s, (j, loc) in back.items()}
+        def lowest(pts: dict) -> dict:
+            return {s: (pos[:, j, None] + np.einsum("tij,pj->tpi", wrot[:, j], loc))[..., 1]
+                    .min(-1) for s, (j, loc) in pts.items()}
+
         plans.append(FootPlan.from_timeline(lab.numpy(), centre, yaw, model.fps, 0.0, overlap,
-                                            name="timeline", heel_height=heel))
+                                            name="timeline", heel_height=lowest(back),
+                                            toe_height=lowest(ball)).tidied())
     return plans
 
 
