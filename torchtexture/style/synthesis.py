@@ -185,6 +185,13 @@ def path_velocities(path: np.ndarray, fps: float) -> np.ndarray:
     return out
 
 
+def _lowest(pos: np.ndarray, wrot: np.ndarray, points: dict) -> dict:
+    """Per foot ``(T,)`` height of the lowest of its ``points`` (joint, local ``(n, 3)``)
+    from world joint positions ``(T, J, 3)`` and rotations ``(T, J, 3, 3)``."""
+    return {s: (pos[:, j, None] + np.einsum("tij,pj->tpi", wrot[:, j], loc))[..., 1].min(-1)
+            for s, (j, loc) in points.items()}
+
+
 def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> list[FootPlan]:
     """Per raw sample, the plan of its own timeline with each foot pinned where it put it."""
     skel = model.spec_.skeleton
@@ -204,13 +211,9 @@ def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> li
         pos, wrot = pos.numpy(), wrot.numpy()
         centre = {s: 0.5 * (pos[:, fd[s].ankle] + pos[:, fd[s].toe])[:, [0, 2]] for s in SIDES}
         yaw = {s: foot_yaw(wrot[:, fd[s].ankle], flat[s].forward) for s in SIDES}
-        def lowest(pts: dict) -> dict:
-            return {s: (pos[:, j, None] + np.einsum("tij,pj->tpi", wrot[:, j], loc))[..., 1]
-                    .min(-1) for s, (j, loc) in pts.items()}
-
-        plans.append(FootPlan.from_timeline(lab.numpy(), centre, yaw, model.fps, 0.0, overlap,
-                                            name="timeline", heel_height=lowest(back),
-                                            toe_height=lowest(ball)).tidied())
+        plans.append(FootPlan.from_timeline(
+            lab.numpy(), centre, yaw, model.fps, 0.0, overlap, name="timeline",
+            heel_height=_lowest(pos, wrot, back), toe_height=_lowest(pos, wrot, ball)).tidied())
     return plans
 
 
