@@ -88,7 +88,7 @@ class RefineParams:
 
     iterations: int = 150
     min_iterations: int = 30
-    final_iterations: int = 30
+    final_iterations: int = 15
     lr: float = 0.05
     lr_end: float = 0.02
     soft: float = 1.0
@@ -96,7 +96,7 @@ class RefineParams:
     ramp: float = 0.3
     smooth: float = 1.0
     path: float = 1.0
-    soft_frames: float = 0.25
+    soft_frames: float = 0.15
     sole_lift: float = 0.001
     approach_height: float = 0.008
     clearance: float = 0.015
@@ -389,17 +389,25 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
     history: list[dict] = []
 
-    def assemble() -> tuple[torch.Tensor, torch.Tensor]:
-        x = raw.clone()
-        x[..., lower] = raw[..., lower] + z_low * std[:, lower].view(1, K, 1, -1)
-        x[..., upper] = raw[..., upper] + z_up * std[:, upper].view(1, K, 1, -1)
-        return x, offset() * OFF_UNIT
+    def rows(t: torch.Tensor | None, sel: torch.Tensor | None) -> torch.Tensor | None:
+        return t if sel is None or t is None else t.index_select(0, sel)
 
-    def offset() -> torch.Tensor:
-        total = offs[0] if levels[0] == 1 else None
+    def assemble(sel: torch.Tensor | None = None
+                 ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """Band values ``(b, K, T, D)``, root offset ``(b, T, 3)`` and the two corrections of
+        the characters ``sel`` (default all)."""
+        r, zl, zu = rows(raw, sel), rows(z_low, sel), rows(z_up, sel)
+        x = r.clone()
+        x[..., lower] = r[..., lower] + zl * std[:, lower].view(1, K, 1, -1)
+        x[..., upper] = r[..., upper] + zu * std[:, upper].view(1, K, 1, -1)
+        return x, offset(sel) * OFF_UNIT, zl, zu
+
+    def offset(sel: torch.Tensor | None) -> torch.Tensor:
+        total = rows(offs[0], sel) if levels[0] == 1 else None
         for s_, v, (i0, fr) in zip(levels, offs, interp, strict=True):
             if s_ == 1:
                 continue
+            v = rows(v, sel)
             part = v[:, i0] * (1 - fr) + v[:, i0 + 1] * fr
             total = part if total is None else total + part
         return total
@@ -415,40 +423,48 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
                             if who is None or bool(who[b]) else torch.zeros(T, dtype=torch.bool)
                             for b, g in enumerate(gens)])
 
-    def terms(x: torch.Tensor, o: torch.Tensor, density: WindowDensity,
-              use: torch.Tensor) -> dict[str, torch.Tensor]:
+    def terms(density: WindowDensity | None, use: torch.Tensor | None,
+              sel: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """Every term, per character ``(b,)``, of the characters ``sel`` (default all); no
+        soft term without a ``density``."""
+        x, o, zl, zu = assemble(sel)
+        n = x.shape[0]
         table = x.sum(1)
         pos, rot = limb_kinematics(prob.spec, prob.geom.limbs, table, prob.fps, root_offset=o,
-                                   start_pose=start_pose, path_table=table.detach())
-        pts = prob.geom.sole_points(pos, rot)  # (B, T, 2, P, 3)
-        err = (pts - tg.target).pow(2).sum(-1)  # (B, T, 2, P)
-        pin = tg.pin.to(dtype)
+                                   start_pose=rows(start_pose, sel), path_table=table.detach())
+        pts = prob.geom.sole_points(pos, rot)  # (b, T, 2, P, 3)
+        err = (pts - rows(tg.target, sel)).pow(2).sum(-1)  # (b, T, 2, P)
+        pin_b = rows(tg.pin, sel)
+        pin = pin_b.to(dtype)
         n_pin = pin.sum((1, 2, 3)).clamp(min=1.0)
         plant = (err * pin).sum((1, 2, 3)) / n_pin / 0.01**2
-        gap = (pts - tg.tether)[..., [0, 2]].norm(dim=-1)  # (B, T, 2, P)
-        over = torch.relu(gap - tg.tether_radius.unsqueeze(-1)) * tg.tether_mask
+        gap = (pts - rows(tg.tether, sel))[..., [0, 2]].norm(dim=-1)  # (b, T, 2, P)
+        over = (torch.relu(gap - rows(tg.tether_radius, sel).unsqueeze(-1))
+                * rows(tg.tether_mask, sel))
         plant = plant + over.pow(2).sum((1, 2, 3)) / n_pin / 0.01**2
         y = pts[..., 1]
-        floor_v = torch.relu(tg.low.unsqueeze(-1) - y)  # (B, T, 2, P)
-        below = torch.relu(floors.view(B, 1, 1, 1) - y)
+        fl = rows(floors, sel)
+        floor_v = torch.relu(rows(tg.low, sel).unsqueeze(-1) - y)  # (b, T, 2, P)
+        below = torch.relu(fl.view(n, 1, 1, 1) - y)
         floor = floor_v.pow(2).mean((1, 2, 3)) / 0.01**2
-        soft = -density.log_prob(x, slot, prog, use)
-        smooth = (_second_diff(z_low, 2).mean((1, 2, 3)) +
-                  _second_diff(z_up, 2).mean((1, 2, 3)) +
+        soft = (fl * 0.0 if density is None else
+                -density.log_prob(x, rows(slot, sel), rows(prog, sel), rows(use, sel)))
+        smooth = (_second_diff(zl, 2).mean((1, 2, 3)) +
+                  _second_diff(zu, 2).mean((1, 2, 3)) +
                   _second_diff(o / OFF_UNIT, 1).mean((1, 2)) * (OFF_UNIT / 0.01) ** 2)
         root_xz = pos[..., 0, :][..., [0, 2]]
         # the root's own acceleration stays within the style's: the per-frame offset may not
         # make the pelvis jump to reach a foot
         acc = (root_xz[:, 2:] - 2 * root_xz[:, 1:-1] + root_xz[:, :-2]).norm(dim=-1) * fps2
-        accel = torch.relu(acc - p.root_accel).pow(2).mean(-1) if T > 2 else floors * 0.0
-        path_err = ((root_xz - tg.path[..., :2]).pow(2).sum(-1).mean(-1) / 0.1**2
-                    * tg.has_path.to(dtype))
+        accel = torch.relu(acc - p.root_accel).pow(2).mean(-1) if T > 2 else fl * 0.0
+        path_err = ((root_xz - rows(tg.path, sel)[..., :2]).pow(2).sum(-1).mean(-1) / 0.1**2
+                    * rows(tg.has_path, sel).to(dtype))
         with torch.no_grad():
-            pin_err = torch.where(tg.pin, err.sqrt(), torch.zeros_like(err)).amax((1, 2, 3))
+            pin_err = torch.where(pin_b, err.sqrt(), torch.zeros_like(err)).amax((1, 2, 3))
             below_max = below.amax((1, 2, 3))
         return {"soft": soft, "plant": plant, "floor": floor, "smooth": smooth,
                 "path": path_err, "accel": accel, "pin_max": pin_err, "below_max": below_max,
-                "err": err}
+                "err": err, "x": x, "o": o}
 
     def record(stage: str, i: int, tm: dict, w_hard: float) -> dict:
         row = {"stage": stage, "iteration": i, "hard_weight": w_hard}
@@ -476,12 +492,13 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         lr = p.lr * (p.lr_end / p.lr) ** (i / max(1, p.iterations - 1))
         for group in opt.param_groups:
             group["lr"] = lr
-        x, o = assemble()
-        tm = terms(x, o, prob.density_lower, frames_subset(active))
+        # only the characters still moving are computed; the others keep their values
+        sel = None if bool(active.all()) else torch.nonzero(active).flatten()
+        tm = terms(prob.density_lower, frames_subset(active), sel)
         per_char = (p.soft * tm["soft"] + w_hard * (tm["plant"] + tm["floor"] + tm["accel"]) +
                     p.smooth * tm["smooth"] + p.path * tm["path"])
         opt.zero_grad(set_to_none=True)
-        (per_char * active.to(dtype)).sum().backward()
+        per_char.sum().backward()
         with torch.no_grad():
             mask = active.to(dtype)
             z_low.grad *= mask.view(B, 1, 1, 1)
@@ -500,8 +517,10 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         bar.update(1)
         bar.set_postfix(pin=f"{row['pin_max_mm']:.2f}mm", soft=f"{row['soft']:.1f}")
         if i + 1 >= p.min_iterations and frac >= 1.0:
-            done = ((tm["pin_max"] < p.tolerance) & (tm["below_max"] < p.tolerance)).numpy()
-            converged |= done & active.numpy()
+            ok = (tm["pin_max"] < p.tolerance) & (tm["below_max"] < p.tolerance)
+            done = np.zeros(B, dtype=bool)
+            done[active.numpy()] = ok.numpy()
+            converged |= done
             active &= ~torch.as_tensor(done)
             if not bool(active.any()):
                 break
@@ -520,8 +539,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     if p.final_iterations > 0:
         opt2 = torch.optim.Adam([z_low, z_up], lr=p.lr * 0.5, betas=p.betas, eps=p.eps)
         for i in range(p.final_iterations):
-            x, o = assemble()
-            tm = terms(x, o, prob.density_all, frames_subset())
+            tm = terms(prob.density_all, frames_subset())
             per_char = (p.soft * tm["soft"] + w_hard * (tm["floor"] + tm["plant"] + tm["accel"]) +
                         p.smooth * tm["smooth"])
             opt2.zero_grad(set_to_none=True)
@@ -534,8 +552,8 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     bar.close()
 
     with torch.no_grad():
-        x, o = assemble()
-        tm = terms(x, o, prob.density_all, torch.ones(B, T, dtype=torch.bool))
+        tm = terms(None, None)  # the feet only: what the result reports
+        x, o = tm["x"], tm["o"]
         err = tm["err"].sqrt()  # (B, T, 2, P)
         fits = []
         for b, plan in enumerate(plans):
