@@ -10,7 +10,7 @@ the velocities keep the style's own values under the soft term. One objective, f
 character at once::
 
     loss = soft · (−mean log-likelihood of every DOF's band windows)           (the style)
-         + hard(i) · (plant + floor + clearance)                                (the feet)
+         + hard(i) · (plant + floor_w · (floor + clearance))                    (the feet)
          + hard(i) · accel                                                      (the root)
          + smooth · ‖second difference of the corrections‖² + path · ‖root − plan path‖²
 
@@ -61,6 +61,8 @@ class RefineParams:
         lr: first Adam step, in band-std units (the root offset: in units of 5 cm);
             lr_end: the last.
         soft, smooth, path: weights of the style, smoothness and root-path terms.
+        floor: weight of the floor and clearance term relative to the plant term (a sole
+            point 1 cm low costs what a pinned point 1 cm off costs, times this).
         hard: (first, last) weight of the plant, floor and clearance terms.
         ramp: fraction of ``iterations`` over which the hard weight grows.
         soft_frames: fraction of frames the soft term scores per step (a fresh random subset
@@ -92,6 +94,7 @@ class RefineParams:
     lr: float = 0.05
     lr_end: float = 0.02
     soft: float = 1.0
+    floor: float = 10.0
     hard: tuple[float, float] = (10.0, 10000.0)
     ramp: float = 0.3
     smooth: float = 1.0
@@ -446,7 +449,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         fl = rows(floors, sel)
         floor_v = torch.relu(rows(tg.low, sel).unsqueeze(-1) - y)  # (b, T, 2, P)
         below = torch.relu(fl.view(n, 1, 1, 1) - y)
-        floor = floor_v.pow(2).mean((1, 2, 3)) / 0.01**2
+        floor = p.floor * floor_v.pow(2).mean((1, 2, 3)) / 0.01**2
         soft = (fl * 0.0 if density is None else
                 -density.log_prob(x, rows(slot, sel), rows(prog, sel), rows(use, sel)))
         smooth = (_second_diff(zl, 2).mean((1, 2, 3)) +
