@@ -124,6 +124,13 @@ def test_refinement_keeps_the_pelvis_smooth(refined):
         assert np.percentile(acc, 99) < bound * 1.25 and acc.max() < bound * 2.0
 
 
+def test_refinement_refuses_bad_offset_levels(model):
+    for levels in ((), (0, 4)):
+        with pytest.raises(ValueError, match="offset_levels"):
+            model.synthesize(1, seconds=1, refine=True,
+                             refine_params=RefineParams(offset_levels=levels))
+
+
 def test_refinement_keeps_the_texture(model, refined):
     """The highest band of the free DOFs keeps its energy (not smoothed away, not noise)."""
     prob = model.refine_problem(FAST.window)

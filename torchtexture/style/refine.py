@@ -63,7 +63,8 @@ class RefineParams:
         soft, smooth, path: weights of the style, smoothness and root-path terms.
         floor: weight of the floor and clearance term relative to the plant term (a sole
             point 1 cm low costs what a pinned point 1 cm off costs, times this).
-        hard: (first, last) weight of the plant, floor and clearance terms.
+        hard: (first, last) weight of the plant, floor, clearance and root-acceleration
+            terms.
         ramp: fraction of ``iterations`` over which the hard weight grows.
         soft_frames: fraction of frames the soft term scores per step (a fresh random subset
             each step; 1.0 scores all).
@@ -380,6 +381,8 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     # every s frames, so a drift to correct over a second moves a few coarse variables
     # instead of every frame's by one Adam step at a time
     levels = tuple(int(s_) for s_ in p.offset_levels)
+    if not levels or min(levels) < 1:
+        raise ValueError(f"offset_levels must be frame counts ≥ 1, got {p.offset_levels!r}")
     offs = [torch.zeros(B, (T - 1) // s_ + 2 if s_ > 1 else T, 3, dtype=dtype,
                         requires_grad=True) for s_ in levels]
     interp = []
@@ -406,12 +409,10 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         return x, offset(sel) * OFF_UNIT, zl, zu
 
     def offset(sel: torch.Tensor | None) -> torch.Tensor:
-        total = rows(offs[0], sel) if levels[0] == 1 else None
+        total = None
         for s_, v, (i0, fr) in zip(levels, offs, interp, strict=True):
-            if s_ == 1:
-                continue
             v = rows(v, sel)
-            part = v[:, i0] * (1 - fr) + v[:, i0 + 1] * fr
+            part = v if s_ == 1 else v[:, i0] * (1 - fr) + v[:, i0 + 1] * fr
             total = part if total is None else total + part
         return total
 
