@@ -127,8 +127,30 @@ def test_tidied_merges_near_footfalls_and_drops_taps():
            Footfall("left", 20, 26, 30, np.array([0.2, 0.6]), 0.0))
     plan = FootPlan(ffs, 30, 30.0).tidied()
     got = [(f.foot, f.start, f.heel_off, f.end) for f in plan.footfalls]
-    assert got == [("right", 0, 14, 20), ("left", 20, 26, 30)]
-    np.testing.assert_allclose(plan.footfalls[0].position, [0.0, 0.0])  # the longer one's
+    # flat over the first's flat part only: its heel was up from frame 8
+    assert got == [("right", 0, 8, 20), ("left", 20, 26, 30)]
+    np.testing.assert_allclose(plan.footfalls[0].position, [0.0, 0.0])  # longer flat part
+    toe_first = (Footfall("right", 0, 0, 3, np.array([0.05, 0.0]), 0.0),
+                 Footfall("right", 4, 9, 12, np.array([0.0, 0.0]), 0.0))
+    (f,) = FootPlan(toe_first, 20, 30.0).tidied().footfalls
+    assert (f.start, f.heel_off, f.end) == (0, 9, 12)
+    np.testing.assert_allclose(f.position, [0.0, 0.0])
+    only_taps = FootPlan((Footfall("left", 2, 3, 4, np.array([0.0, 0.0]), 0.0),), 10, 30.0)
+    assert only_taps.tidied() is only_taps  # nothing would be left: kept as it is
+
+
+def test_from_timeline_keeps_a_pushed_off_foot_lifted():
+    """A toe that rose past the push-off height is not put back down as a flat heel by a
+    flat phase later in the same contact run (a flickering timeline)."""
+    lab = np.array([RIGHT_FLAT] * 6 + [RIGHT_TOE] * 4 + [RIGHT_FLAT] * 3 + [LEFT_FLAT] * 9)
+    T = len(lab)
+    centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
+    yaw = {"left": np.zeros(T), "right": np.zeros(T)}
+    toe = {"left": np.zeros(T), "right": np.zeros(T)}
+    toe["right"][8:10] = 0.06  # pushed off at frame 8, then the labels say flat again
+    plan = FootPlan.from_timeline(lab, centre, yaw, 30.0, toe_height=toe)
+    right = [(f.start, f.heel_off, f.end) for f in plan.footfalls if f.foot == "right"]
+    assert right == [(0, 6, 8), (10, 13, 13)]
 
 
 def test_from_motion_finds_the_takes_steps(model, walk_35_01):

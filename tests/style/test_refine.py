@@ -114,14 +114,22 @@ def test_refinement_plants_the_feet(model, refined):
     assert rows[-1]["pin_max_mm"] < rows[0]["pin_max_mm"] / 10  # the loop did the work
 
 
-def test_refinement_keeps_the_pelvis_smooth(refined):
+def _root_accel(m) -> np.ndarray:
+    p = m.positions()[:, 0, [0, 2]]
+    return np.linalg.norm(np.diff(p, 2, axis=0), axis=-1) * m.fps ** 2
+
+
+def test_refinement_keeps_the_pelvis_smooth(model, refined):
     """Feet are not reached by jerking the root: its horizontal acceleration stays near the
-    bound the hard terms hold it to (raw samples and real takes: 5–14 m/s² at most)."""
+    bound the hard terms hold it to (raw samples and real takes: 5–14 m/s² at most) — and
+    without the bound the same walker's root does jerk."""
     bound = FAST.root_accel
     for m in refined.motions:
-        p = m.positions()[:, 0, [0, 2]]
-        acc = np.linalg.norm(np.diff(p, 2, axis=0), axis=-1) * m.fps ** 2
+        acc = _root_accel(m)
         assert np.percentile(acc, 99) < bound * 1.25 and acc.max() < bound * 2.0
+    loose = model.synthesize(1, seconds=3, seed=5, refine=True,
+                             refine_params=RefineParams(root_accel=1e9))
+    assert _root_accel(loose.motions[0]).max() > bound * 2.0
 
 
 def test_refinement_refuses_bad_offset_levels(model):

@@ -408,8 +408,10 @@ class FootPlan:
                         if len(up):
                             toe[s][a + c + int(up[0]):a + e] = False
             # a toe part belongs to the footfall before it: drop heel frames after a toe part
-            # within one contact run, so each run is flat first and then on the toe
-            for _, a, b in [seg for seg in label_segments(ext.astype(np.int64)) if seg[0]]:
+            # within one contact run, so each run is flat first and then on the toe (runs of
+            # what is still down: a foot that pushed off stays lifted)
+            down = heel[s] | toe[s]
+            for _, a, b in [seg for seg in label_segments(down.astype(np.int64)) if seg[0]]:
                 h = np.flatnonzero(heel[s][a:b])
                 if len(h):
                     heel[s][a:a + h[-1] + 1] = True
@@ -535,10 +537,15 @@ class FootPlan:
         """The plan without touch-downs no foot could be pinned for.
 
         Footfalls of one foot less than ``merge_gap`` frames apart (the foot barely left the
-        floor) become one, standing where the longer of them stood; then footfalls shorter
-        than ``min_frames`` frames (a toe tap of a frame or two) are dropped — that foot is
-        free there. Meant for timelines sampled in a style whose phases flicker (the funky
-        walk's do), where such footfalls cannot all be met.
+        floor) become one, standing where the one with the longer flat part stood (the longer
+        one where neither is flat). A footfall is flat first and then on its toe, so the
+        merged one is flat over the first one's flat part and on its toe after — the heel is
+        not pinned where the sample had lifted it; only when the first was on its toe alone
+        is it flat from the start to the end of the second's flat part. Then footfalls
+        shorter than ``min_frames`` frames (a toe tap of a frame or two) are dropped — that
+        foot is free there. Meant for timelines sampled in a style whose phases
+        flicker (the funky walk's do), where such footfalls cannot all be met. A plan that
+        would be left without footfalls is returned as it is.
         """
         out = []
         for side in SIDES:
@@ -547,13 +554,17 @@ class FootPlan:
             for f in own:
                 if merged and f.start - merged[-1].end < merge_gap:
                     prev = merged[-1]
-                    keep = prev if prev.end - prev.start >= f.end - f.start else f
-                    heel_off = f.heel_off if f.heel_off > f.start else prev.heel_off
-                    merged[-1] = Footfall(side, prev.start, max(heel_off, prev.start), f.end,
-                                          keep.position, keep.heading)
+                    flat_p, flat_f = prev.heel_off - prev.start, f.heel_off - f.start
+                    keep = prev if (flat_p, prev.end - prev.start) >= (flat_f, f.end - f.start) \
+                        else f
+                    heel_off = prev.heel_off if flat_p > 0 else f.heel_off
+                    merged[-1] = Footfall(side, prev.start, heel_off, f.end, keep.position,
+                                          keep.heading)
                 else:
                     merged.append(f)
             out += [f for f in merged if f.end - f.start >= min_frames]
+        if not out:
+            return self
         out.sort(key=lambda f: (f.start, f.foot))
         return replace(self, footfalls=tuple(out))
 

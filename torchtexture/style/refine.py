@@ -17,15 +17,17 @@ character at once::
 *plant*: every sole point a footfall stands on — all of them while the heel is down, the toe
 box's while it is up — at its planned place on the floor (:mod:`~torchtexture.motion.soles`:
 the corners of the MuJoCo humanoid's foot boxes, so what is pinned is what the check
-measures). *accel*: the root's horizontal acceleration above ``root_accel`` (the per-frame
-root correction may not jerk the pelvis to reach a foot). *floor*: no sole point below the
-floor at any frame. *clearance*: a foot that is not down stays ``approach_height`` above
-the floor on the frames next to its footfalls and ``clearance`` above it further away. The
-hard weight grows geometrically over the first part of the loop while the step size decays;
-a character stops moving when its feet are within ``tolerance`` of every target. Then a last
-pass, as the paper's, moves only the free leg and the upper body (soft term, floor and
-clearance): the root and a planted leg are frozen wherever a foot is down, so planted feet
-stay where the main loop put them.
+measures). *accel*: the root's horizontal acceleration above ``root_accel`` or the
+sampled path's own (the root correction may not jerk the pelvis to reach a foot). *floor*: no
+sole point below the floor at any frame. *clearance*: a foot that is not down stays
+``approach_height`` above the floor on the frames next to its footfalls and ``clearance``
+above it further away. The hard weight grows geometrically over the first part of the loop
+while the step size decays; once the hard weight has reached its last value (and after
+``min_iterations``), a character stops moving when its feet are within ``tolerance`` of
+every target, and is no longer computed. Then a last pass, as the paper's, moves only the
+free leg and the upper body under the same objective without the path term: the root (its
+DOFs and its correction) is frozen on every frame and a leg wherever its foot is down, so
+planted feet stay where the main loop put them.
 
 Everything is batched over characters × bands × DOFs × frames; the kernel sums of the soft
 term are exact and chunked (:mod:`~torchtexture.style.window_density`).
@@ -85,8 +87,9 @@ class RefineParams:
             the root to correct over a second then moves a few coarse variables, not every
             frame's one Adam step at a time.
         root_accel: the root's horizontal acceleration (m/s²) above which the hard terms
-            penalise it (real normal walks at 30 fps: 5–14 at most), so feet are not reached
-            by jerking the pelvis.
+            penalise it — or the sampled path's own acceleration at that frame where higher —
+            so feet are not reached by jerking the pelvis (real normal walks at 30 fps peak at
+            5–14, raw samples at about 9).
     """
 
     iterations: int = 150
@@ -140,7 +143,8 @@ class RefineResult:
         iterations: ``(B,)`` main-loop steps each character took.
         converged: ``(B,)`` bool, met ``tolerance`` before ``iterations`` ran out.
         footfalls: per character, one :class:`FootfallFit` per footfall.
-        history: per step of both loops, the mean of every term over the characters.
+        history: per step of both loops, the mean of every term (and the worst pinned point)
+            over the characters still moving at that step.
         seconds: wall time.
     """
 
@@ -457,10 +461,15 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
                   _second_diff(zu, 2).mean((1, 2, 3)) +
                   _second_diff(o / OFF_UNIT, 1).mean((1, 2)) * (OFF_UNIT / 0.01) ** 2)
         root_xz = pos[..., 0, :][..., [0, 2]]
-        # the root's own acceleration stays within the style's: the per-frame offset may not
-        # make the pelvis jump to reach a foot
+        # the correction may not make the pelvis jump to reach a foot: the root's acceleration
+        # stays under root_accel, or under the sampled path's own where that is higher (the
+        # style's own peaks are kept; the path is detached, only the correction answers)
         acc = (root_xz[:, 2:] - 2 * root_xz[:, 1:-1] + root_xz[:, :-2]).norm(dim=-1) * fps2
-        accel = torch.relu(acc - p.root_accel).pow(2).mean(-1) if T > 2 else fl * 0.0
+        with torch.no_grad():
+            path_xz = root_xz - o[..., :2]
+            own = ((path_xz[:, 2:] - 2 * path_xz[:, 1:-1] + path_xz[:, :-2]).norm(dim=-1)
+                   * fps2).clamp(min=p.root_accel)
+        accel = torch.relu(acc - own).pow(2).mean(-1) if T > 2 else fl * 0.0
         path_err = ((root_xz - rows(tg.path, sel)[..., :2]).pow(2).sum(-1).mean(-1) / 0.1**2
                     * rows(tg.has_path, sel).to(dtype))
         with torch.no_grad():
