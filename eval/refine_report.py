@@ -432,6 +432,12 @@ def plot_style(key: str, name: str, kind: str, syn, out: Path) -> list[str]:
 
 
 # ---------------------------------------------------------------- tables
+def real_and_plan_rows(row, real: dict, plans: dict, part: str) -> list[str]:
+    """Table rows: the real takes', then each plan's raw and refined ``part``."""
+    return [row("real takes", real)] + [row(f"{kind}: {s}", d[part][s])
+                                        for kind, d in plans.items() for s in ("raw", "refined")]
+
+
 def style_tables(r: dict, args) -> str:
     L = [f"### {r['style']} ({' + '.join(r['takes'])}): {args.n} characters × "
          f"{args.seconds:g} s, 30 fps\n"]
@@ -467,10 +473,7 @@ def style_tables(r: dict, args) -> str:
                 f"{fmt(c['flight_fraction'], '{:.3f}')} | {fmt(c.get('phase_agreement'))} | "
                 f"{c['takes_without_contact']} |")
 
-    L.append(crow("real takes", r["real_contacts"]))
-    for kind, d in r["plans"].items():
-        for s in ("raw", "refined"):
-            L.append(crow(f"{kind}: {s}", d["contacts"][s]))
+    L += real_and_plan_rows(crow, r["real_contacts"], r["plans"], "contacts")
     L.append("")
     for kind, d in r["plans"].items():
         c = d["contacts"]["refined"]
@@ -499,10 +502,7 @@ def style_tables(r: dict, args) -> str:
         return (f"| {label} | {s['figure4_logp_ratio']:.3f} | {b} | {s['to_real_median']:.3f} "
                 f"| {fmt(s['diversity_median'], '{:.3f}')} |")
 
-    L.append(srow("real takes", r["real_style"]))
-    for kind, d in r["plans"].items():
-        for s in ("raw", "refined"):
-            L.append(srow(f"{kind}: {s}", d["style"][s]))
+    L += real_and_plan_rows(srow, r["real_style"], r["plans"], "style")
     L.append("")
     normal = r["takes"][0].startswith("35")
     for kind, d in r["plans"].items():
