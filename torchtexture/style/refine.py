@@ -511,12 +511,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         per_char = (p.soft * tm["soft"] + w_hard * (tm["plant"] + tm["floor"] + tm["accel"]) +
                     p.smooth * tm["smooth"] + p.path * tm["path"])
         opt.zero_grad(set_to_none=True)
-        per_char.sum().backward()
-        with torch.no_grad():
-            mask = active.to(dtype)
-            z_low.grad *= mask.view(B, 1, 1, 1)
-            for v in offs:
-                v.grad *= mask.view(B, 1, 1)
+        per_char.sum().backward()  # a stopped character is not computed: its gradient is 0
         opt.step()
         with torch.no_grad():  # a stopped character keeps its values (Adam has momentum)
             still = ~active
