@@ -10,10 +10,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from .features import FeatureSpec, RootStart
-from .skeleton import axis_rotation, euler_to_matrix, forward_kinematics
+from .skeleton import axis_rotation_y, euler_to_matrix, forward_kinematics
 
 
 @dataclass(frozen=True)
@@ -79,24 +80,37 @@ def limb_kinematics(spec: FeatureSpec, limbs: Limbs, table: torch.Tensor, fps: f
             [root_offset[..., 0], torch.zeros_like(root_offset[..., 0]), root_offset[..., 1]],
             dim=-1)
         heading = heading + root_offset[..., 2]
-    rots, trans = [], []
-    eye = torch.eye(3, dtype=full.dtype)
-    for k, j in enumerate(limbs.joints):
-        cols = list(limbs.rot_cols[k])
-        r = euler_to_matrix(full[..., cols], limbs.orders[k]) if cols else \
-            eye.expand(*full.shape[:-1], 3, 3)
-        if j == 0:
-            r = axis_rotation(heading, torch.tensor(1)) @ r
-            t = root_pos
-        else:
-            t = torch.as_tensor(skel.offsets[j], dtype=full.dtype).expand(*full.shape[:-1], 3)
-            if limbs.pos_cols[k]:
-                axes = [skel.channels[spec.channels[c]].axis for c in limbs.pos_cols[k]]
-                t = t.clone()
-                t[..., axes] = full[..., list(limbs.pos_cols[k])]
-        rots.append(r)
-        trans.append(t)
-    pos, wrot = forward_kinematics(limbs.parents, torch.stack(rots, -3), torch.stack(trans, -2))
+    # local rotations: every joint of one Euler order in one closed-form call
+    lead = full.shape[:-1]
+    L = len(limbs.joints)
+    rot = torch.eye(3, dtype=full.dtype).expand(*lead, L, 3, 3)
+    groups: dict[str, list[int]] = {}
+    for k, order in enumerate(limbs.orders):
+        if limbs.rot_cols[k]:
+            groups.setdefault(order, []).append(k)
+    if groups:
+        parts, where = [], []
+        for order, ks in groups.items():
+            cols = torch.as_tensor([c for k in ks for c in limbs.rot_cols[k]])
+            ang = full.index_select(-1, cols).view(*lead, len(ks), len(order))
+            parts.append(euler_to_matrix(ang, order))
+            where += ks
+        got = torch.cat(parts, dim=-3)
+        missing = [k for k in range(L) if k not in where]
+        if missing:
+            got = torch.cat([got, rot[..., :len(missing), :, :]], dim=-3)
+        inverse = torch.as_tensor(np.argsort(where + missing))
+        rot = got.index_select(-3, inverse)
+    # the root (joint 0, first in ``limbs.joints``) is turned to its heading and placed
+    rot = torch.cat([axis_rotation_y(heading).unsqueeze(-3) @ rot[..., :1, :, :],
+                     rot[..., 1:, :, :]], dim=-3)
+    offsets = torch.as_tensor(skel.offsets[list(limbs.joints[1:])], dtype=full.dtype)
+    trans = torch.cat([root_pos.unsqueeze(-2), offsets.expand(*lead, L - 1, 3)], dim=-2)
+    for k in range(1, L):
+        if limbs.pos_cols[k]:
+            axes = [skel.channels[spec.channels[c]].axis for c in limbs.pos_cols[k]]
+            trans[..., k, axes] = full[..., list(limbs.pos_cols[k])]
+    pos, wrot = forward_kinematics(limbs.parents, rot, trans)
     return pos, wrot
 
 

@@ -268,17 +268,66 @@ def axis_angle_product(angles: torch.Tensor, axes: torch.Tensor) -> torch.Tensor
 def euler_to_matrix(angles_deg: torch.Tensor, order: str) -> torch.Tensor:
     """Matrices from Euler angles in degrees, ``order`` like ``"ZYX"`` (BVH channel order).
 
+    The product ``R_{o0}(θ0) @ R_{o1}(θ1) @ …`` is written out entry by entry for the order
+    (zero and unit entries of the axis rotations skipped), so it costs a few elementwise
+    products of the angles' sines and cosines instead of batched 3 × 3 matrix products.
+
     Args:
         angles_deg: ``(..., len(order))``.
 
     Returns:
         ``(..., 3, 3)``.
     """
-    n = len(order)
-    axes = torch.tensor([AXES.index(a) for a in order] + [0] * (3 - n), device=angles_deg.device)
-    pad = torch.zeros(*angles_deg.shape[:-1], 3 - n, dtype=angles_deg.dtype,
-                      device=angles_deg.device)
-    return axis_angle_product(torch.deg2rad(torch.cat([angles_deg, pad], dim=-1)), axes)
+    rad = torch.deg2rad(angles_deg)
+    cos, sin = torch.cos(rad), torch.sin(rad)
+    m: list[list] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
+    for i, a in enumerate(order):
+        m = _entry_product(m, _axis_entries(AXES.index(a), cos[..., i], sin[..., i]))
+    return _stack_entries(m, angles_deg.shape[:-1], angles_deg)
+
+
+def axis_rotation_y(angle: torch.Tensor) -> torch.Tensor:
+    """Rotations ``(..., 3, 3)`` about the up axis (Y) by ``angle`` ``(...)`` radians."""
+    return _stack_entries(_axis_entries(1, torch.cos(angle), torch.sin(angle)), angle.shape,
+                          angle)
+
+
+def _stack_entries(m: list[list], shape: torch.Size, like: torch.Tensor) -> torch.Tensor:
+    flat = [e if isinstance(e, torch.Tensor) else
+            torch.full(shape, e, dtype=like.dtype, device=like.device)
+            for row in m for e in row]
+    return torch.stack(flat, dim=-1).view(*shape, 3, 3)
+
+
+def _axis_entries(axis: int, c: torch.Tensor, s: torch.Tensor) -> list[list]:
+    """The rotation about coordinate ``axis`` as 3 × 3 entries (tensors, or 0.0 / 1.0)."""
+    if axis == 0:
+        return [[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]]
+    if axis == 1:
+        return [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]
+    return [[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]
+
+
+def _is(e: torch.Tensor | float, value: float) -> bool:
+    return isinstance(e, float) and e == value
+
+
+def _entry_product(a: list[list], b: list[list]) -> list[list]:
+    """``a @ b`` of 3 × 3 entry lists, skipping products with a zero and by a one."""
+    out = []
+    for i in range(3):
+        row = []
+        for j in range(3):
+            acc: torch.Tensor | float = 0.0
+            for k in range(3):
+                x, y = a[i][k], b[k][j]
+                if _is(x, 0.0) or _is(y, 0.0):
+                    continue
+                term = y if _is(x, 1.0) else x if _is(y, 1.0) else x * y
+                acc = term if _is(acc, 0.0) else acc + term
+            row.append(acc)
+        out.append(row)
+    return out
 
 
 def forward_kinematics(

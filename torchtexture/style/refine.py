@@ -379,8 +379,19 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         [torch.Generator().manual_seed(b) for b in range(B)]
     lower, upper = prob.lower, prob.upper
     std = prob.band_std.to(dtype)
-    z_low = torch.zeros(B, K, T, len(lower), dtype=dtype, requires_grad=True)
-    z_up = torch.zeros(B, K, T, len(upper), dtype=dtype, requires_grad=True)
+    std_low, std_up = std[:, lower].view(1, 1, K, -1), std[:, upper].view(1, 1, K, -1)
+    # frame-major (B, T, K, ·): a frame's values of every band side by side, as the soft
+    # term's windows read them; the main loop's soft term sees only the lower DOFs and the
+    # (fixed) DOFs they are conditioned on, so no (B, T, K, D) tensor is made per step
+    raw_f = raw.transpose(1, 2).contiguous()  # (B, T, K, D)
+    raw_table = raw.sum(1)  # (B, T, D)
+    par = prob.density_lower.parents
+    extra = torch.as_tensor(sorted(set(par[par >= 0].tolist()) - set(lower.tolist())),
+                            dtype=torch.int64)
+    raw_low, raw_extra = raw_f[..., lower], raw_f[..., extra]
+    dens_low = prob.density_lower.on_columns(torch.cat([lower, extra]))
+    z_low = torch.zeros(B, T, K, len(lower), dtype=dtype, requires_grad=True)
+    z_up = torch.zeros(B, T, K, len(upper), dtype=dtype, requires_grad=True)
     # the root offset at several time scales: per frame, and linear between control points
     # every s frames, so a drift to correct over a second moves a few coarse variables
     # instead of every frame's by one Adam step at a time
@@ -402,15 +413,22 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     def rows(t: torch.Tensor | None, sel: torch.Tensor | None) -> torch.Tensor | None:
         return t if sel is None or t is None else t.index_select(0, sel)
 
-    def assemble(sel: torch.Tensor | None = None
+    def assemble(sel: torch.Tensor | None, full: bool
                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-        """Band values ``(b, K, T, D)``, root offset ``(b, T, 3)`` and the two corrections of
-        the characters ``sel`` (default all)."""
-        r, zl, zu = rows(raw, sel), rows(z_low, sel), rows(z_up, sel)
-        x = r.clone()
-        x[..., lower] = r[..., lower] + zl * std[:, lower].view(1, K, 1, -1)
-        x[..., upper] = r[..., upper] + zu * std[:, upper].view(1, K, 1, -1)
-        return x, offset(sel) * OFF_UNIT, zl, zu
+        """Of the characters ``sel`` (default all): the band values the soft term reads —
+        all DOFs ``(b, T, K, D)`` if ``full``, else the lower DOFs and the DOFs they are
+        conditioned on —, the DOF table ``(b, T, D)``, the root offset ``(b, T, 3)`` and the
+        lower correction ``(b, T, K, S_l)``."""
+        zl = rows(z_low, sel)
+        c_low = zl * std_low
+        if full:
+            c_up = rows(z_up, sel) * std_up
+            x = rows(raw_f, sel).index_add(-1, lower, c_low).index_add(-1, upper, c_up)
+            table = x.sum(2)
+        else:
+            x = torch.cat([rows(raw_low, sel) + c_low, rows(raw_extra, sel)], dim=-1)
+            table = rows(raw_table, sel).index_add(-1, lower, c_low.sum(2))
+        return x, table, offset(sel) * OFF_UNIT, zl
 
     def offset(sel: torch.Tensor | None) -> torch.Tensor:
         total = None
@@ -432,12 +450,11 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
                             for b, g in enumerate(gens)])
 
     def terms(density: WindowDensity | None, use: torch.Tensor | None,
-              sel: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+              sel: torch.Tensor | None = None, full: bool = True) -> dict[str, torch.Tensor]:
         """Every term, per character ``(b,)``, of the characters ``sel`` (default all); no
-        soft term without a ``density``."""
-        x, o, zl, zu = assemble(sel)
+        soft term without a ``density``; ``full``: all DOFs move (else the lower ones)."""
+        x, table, o, zl = assemble(sel, full)
         n = x.shape[0]
-        table = x.sum(1)
         pos, rot = limb_kinematics(prob.spec, prob.geom.limbs, table, prob.fps, root_offset=o,
                                    start_pose=rows(start_pose, sel), path_table=table.detach())
         pts = prob.geom.sole_points(pos, rot)  # (b, T, 2, P, 3)
@@ -456,10 +473,11 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         below = torch.relu(fl.view(n, 1, 1, 1) - y)
         floor = p.floor * floor_v.pow(2).mean((1, 2, 3)) / 0.01**2
         soft = (fl * 0.0 if density is None else
-                -density.log_prob(x, rows(slot, sel), rows(prog, sel), rows(use, sel)))
-        smooth = (_second_diff(zl, 2).mean((1, 2, 3)) +
-                  _second_diff(zu, 2).mean((1, 2, 3)) +
+                -density.log_prob_frames(x, rows(slot, sel), rows(prog, sel), rows(use, sel)))
+        smooth = (_second_diff(zl, 1).mean((1, 2, 3)) +
                   _second_diff(o / OFF_UNIT, 1).mean((1, 2)) * (OFF_UNIT / 0.01) ** 2)
+        if full:
+            smooth = smooth + _second_diff(rows(z_up, sel), 1).mean((1, 2, 3))
         root_xz = pos[..., 0, :][..., [0, 2]]
         # the correction may not make the pelvis jump to reach a foot: the root's acceleration
         # stays under root_accel, or under the sampled path's own where that is higher (the
@@ -507,7 +525,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
             group["lr"] = lr
         # only the characters still moving are computed; the others keep their values
         sel = None if bool(active.all()) else torch.nonzero(active).flatten()
-        tm = terms(prob.density_lower, frames_subset(active), sel)
+        tm = terms(dens_low, frames_subset(active), sel, full=False)
         per_char = (p.soft * tm["soft"] + w_hard * (tm["plant"] + tm["floor"] + tm["accel"]) +
                     p.smooth * tm["smooth"] + p.path * tm["path"])
         opt.zero_grad(set_to_none=True)
@@ -542,7 +560,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         cols = (low_leg == i_leg)
         free_low[:, :, cols] = (~planted[:, :, i_leg]).to(dtype).unsqueeze(-1)
     free_low[:, :, prob.root_dofs[lower]] = 0.0
-    free_low = free_low.unsqueeze(1)  # (B, 1, T, S_l)
+    free_low = free_low.unsqueeze(2)  # (B, T, 1, S_l)
     w_hard = p.hard[1]
     if p.final_iterations > 0:
         opt2 = torch.optim.Adam([z_low, z_up], lr=p.lr * 0.5, betas=p.betas, eps=p.eps)
@@ -575,5 +593,6 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
                 out.append(FootfallFit(k, f.foot, f.start, f.end, mean, worst,
                                        worst > 1e3 * p.miss))
             fits.append(out)
-    return RefineResult(x.detach(), o.detach(), iters, converged, fits, history,
+    return RefineResult(x.detach().transpose(1, 2).contiguous(), o.detach(), iters, converged,
+                        fits, history,
                         time.perf_counter() - t0)

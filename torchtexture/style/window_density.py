@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
@@ -109,9 +109,25 @@ class WindowDensity:
                    inv.reshape(G, F).to(dtype), log_norm.reshape(G).to(dtype),
                    progress_bandwidth is not None)
 
+    def on_columns(self, columns: torch.Tensor) -> WindowDensity:
+        """The same densities reading a table of only ``columns`` ``(C,)`` of the DOF table:
+        its ``dofs`` and ``parents`` renumbered to positions in ``columns`` (every DOF and
+        parent must be among them)."""
+        cols = torch.as_tensor(columns, dtype=torch.int64)
+        pos = torch.full((int(max(int(cols.max()), int(self.dofs.max()),
+                                  int(self.parents.max()))) + 1,), -1, dtype=torch.int64)
+        pos[cols] = torch.arange(len(cols))
+        need = torch.cat([self.dofs, self.parents[self.parents >= 0]])
+        if bool((pos[need] < 0).any()):
+            missing = sorted(set(need[pos[need] < 0].tolist()))
+            raise ValueError(f"columns {missing} of the densities are not in the table")
+        parents = torch.where(self.parents >= 0, pos[self.parents.clamp(min=0)],
+                              self.parents)
+        return replace(self, dofs=pos[self.dofs], parents=parents)
+
     def log_prob(self, bands: torch.Tensor, phase_slot: torch.Tensor,
                  progress: torch.Tensor | None = None, frames: torch.Tensor | None = None,
-                 chunk_elements: int = 2**24) -> torch.Tensor:
+                 chunk_elements: int = 2**20) -> torch.Tensor:
         """Mean log density per (band, DOF, frame), per character: ``(B,)``.
 
         Args:
@@ -122,86 +138,122 @@ class WindowDensity:
                 frames with a full window (``W ≤ t < T − W``) are ever scored.
             chunk_elements: at most this many kernel weights are held at once.
 
-        Differentiable with respect to ``bands``.
+        Differentiable with respect to ``bands``. Same as :meth:`log_prob_frames` on
+        ``bands.transpose(1, 2)``.
         """
-        B, K, T, _ = bands.shape
+        return self.log_prob_frames(bands.transpose(1, 2), phase_slot, progress, frames,
+                                    chunk_elements)
+
+    def log_prob_frames(self, x: torch.Tensor, phase_slot: torch.Tensor,
+                        progress: torch.Tensor | None = None, frames: torch.Tensor | None = None,
+                        chunk_elements: int = 2**20) -> torch.Tensor:
+        """:meth:`log_prob` of frame-major band values ``x`` ``(B, T, K, C)`` → ``(B,)``.
+
+        Every scored frame's window is gathered in one indexing of ``x`` (so its backward
+        is one scatter, whatever the number of phases), and the kernel sums of a phase run
+        over all its frames at once. A character's result does not depend on the others in
+        the batch: every row of a kernel sum is computed as it would be alone (each product
+        has at least :data:`_MIN_ROWS` rows, so the BLAS path is the same for any batch).
+        """
+        B, T, K, C = x.shape
         W = self.window
         if T < 2 * W + 1:
-            return bands.sum((1, 2, 3)) * 0.0
+            return x.sum((1, 2, 3)) * 0.0
         G, F = self.inv_sigma.shape
         S, P = self.parents.shape
         dt = self.inv_sigma.dtype
-        # rows (b, t) of the frames to score, and the DOF and parent values at every row
-        own = bands.index_select(-1, self.dofs).permute(0, 2, 1, 3).reshape(B * T, K * S)
-        par = bands.index_select(-1, self.parents.clamp(min=0).flatten()).permute(0, 2, 1, 3)
-        par = (par.reshape(B, T, K, S, P) * (self.parents >= 0).to(bands.dtype)).reshape(
-            B * T, K * S * P)
-        prog = progress.reshape(B * T) if self.progress else None
         t_all = torch.arange(T)
         ok = (t_all >= W) & (t_all < T - W)
         use = ok.expand(B, T) if frames is None else frames & ok
+        # the rows (b·T + t) to score, phase by phase; within a phase by character and frame
+        flat_slot = torch.where(use, phase_slot, torch.full_like(phase_slot, -1)).reshape(-1)
+        order = torch.argsort(flat_slot * (B * T) + torch.arange(B * T), stable=True)
+        n_skip = int((flat_slot < 0).sum())
+        rows = order[n_skip:]
+        Q = len(rows)
+        if Q == 0:
+            return x.sum((1, 2, 3)) * 0.0
+        counts = torch.bincount(flat_slot[rows], minlength=len(self.data)).tolist()
         offs = torch.arange(-W, W + 1)
-        total = torch.zeros(B, dtype=dt)
-        count = torch.zeros(B, dtype=dt)
-        for p in range(len(self.data)):
-            rows = torch.nonzero(((phase_slot == p) & use).reshape(-1)).flatten()
-            if len(rows) == 0:
+        win = x.reshape(B * T, K, C).index_select(0, (rows.unsqueeze(1) + offs).reshape(-1))
+        win = win.view(Q, 2 * W + 1, K, C)
+        own = win if torch.equal(self.dofs, torch.arange(C)) else win.index_select(-1, self.dofs)
+        par = win[:, W].index_select(-1, self.parents.clamp(min=0).flatten()).view(Q, K, S, P)
+        par = par * (self.parents >= 0).to(x.dtype)
+        parts = [own.permute(2, 3, 0, 1), par.permute(1, 2, 0, 3)]  # (K, S, Q, ·)
+        if self.progress:
+            pr = progress.reshape(B * T).index_select(0, rows).to(x.dtype)
+            parts.append(pr.view(1, 1, Q, 1).expand(K, S, Q, 1))
+        qp = torch.cat(parts, -1).reshape(G, Q, F).to(dt) * self.inv_sigma.unsqueeze(1)
+        lps = []
+        for p, q_p in enumerate(qp.split(counts, dim=1)):
+            if q_p.shape[1] == 0:
                 continue
-            Q = len(rows)
-            win = own.index_select(0, (rows.unsqueeze(1) + offs).reshape(-1))
-            parts_f = [win.view(Q, 2 * W + 1, K * S).permute(2, 0, 1),
-                       par.index_select(0, rows).view(Q, K * S, P).permute(1, 0, 2)]
-            if prog is not None:
-                parts_f.append(prog.index_select(0, rows).to(bands.dtype).view(1, Q, 1)
-                               .expand(K * S, Q, 1))
-            qp = torch.cat(parts_f, -1).to(dt) * self.inv_sigma.unsqueeze(1)  # (G, Q, F)
-            owner = torch.div(rows, T, rounding_mode="floor")
             data, half = self.data[p], self.half_sq[p]
-            step = max(1, chunk_elements // (G * data.shape[1]))
-            # one character's frames at a time: a matrix product's rounding depends on how
-            # many rows it has, and a character's result must not depend on its batch
-            who, counts = torch.unique_consecutive(owner, return_counts=True)
-            for b, q_b in zip(who.tolist(), qp.split(counts.tolist(), dim=1), strict=True):
-                parts = [_LogSumKernels.apply(qc, data, half) for qc in q_b.split(step, dim=1)]
-                lp = torch.cat(parts, dim=1) - self.log_norm.unsqueeze(1)  # (G, Q_b)
-                total = total.index_add(0, torch.tensor([b]), lp.sum().view(1)
-                                        - math.log(data.shape[1]) * lp.numel())
-                count = count.index_add(0, torch.tensor([b]),
-                                        torch.tensor([float(lp.numel())], dtype=dt))
+            step = max(_MIN_ROWS, chunk_elements // (G * data.shape[1]))
+            lp = _LogSumKernels.apply(q_p, data, half, step)  # (G, Q_p)
+            lps.append(lp - (self.log_norm.unsqueeze(1) + math.log(data.shape[1])))
+        per_row = torch.cat(lps, dim=1).sum(0)  # (Q,)
+        owner = torch.div(rows, T, rounding_mode="floor")
+        total = torch.zeros(B, dtype=dt).index_add(0, owner, per_row)
+        count = torch.bincount(owner, minlength=B).to(dt) * G
         return total / count.clamp(min=1.0)
+
+
+#: every kernel-sum product has at least this many query rows: below that, the CPU's matrix
+#: products take other paths (one row: a matrix-vector product; a few: a naive loop) whose
+#: rounding differs, and a character alone would not get what it gets in a batch
+_MIN_ROWS = 48
 
 
 class _LogSumKernels(torch.autograd.Function):
     """``log Σ_i exp(−½‖q − y_i‖²)`` for whitened queries ``(G, Q, F)`` and data ``(G, M, F)``
     → ``(G, Q)``, with the analytic gradient ``Σ_i p_i y_i − q`` (``p`` the kernels'
-    softmax). Only ``q`` is saved; the weights are recomputed in the backward pass, so memory
-    is one chunk's ``(G, Q, M)`` at a time."""
+    softmax), in chunks of ``step`` queries.
+
+    The kernel weights of a chunk are made once, in the forward pass, and give the value and
+    the gradient together; only the gradient ``(G, Q, F)`` is kept for the backward pass, so
+    memory is one chunk's weights ``(G, step, M)`` at a time, and a chunk small enough to stay
+    in the CPU's cache makes the passes over its weights several times faster."""
 
     @staticmethod
-    def forward(ctx, q: torch.Tensor, data: torch.Tensor, half: torch.Tensor) -> torch.Tensor:
-        ctx.save_for_backward(q, data, half)
-        p, top, total = _softmax_weights(q, data, half)
-        return top + torch.log(total) - 0.5 * (q * q).sum(-1)
+    def forward(ctx, q: torch.Tensor, data: torch.Tensor, half: torch.Tensor,
+                step: int = 2**16) -> torch.Tensor:
+        want_grad = ctx.needs_input_grad[0]
+        # q·y − ½‖y‖² as one product: q gets a column of −1, the data their ½‖y‖²
+        data_aug = torch.cat([data, half.unsqueeze(-1)], dim=-1).transpose(1, 2)
+        values, grads = [], []
+        for qc in _padded_chunks(q, step):
+            qa = torch.cat([qc, qc.new_full((*qc.shape[:2], 1), -1.0)], dim=-1)
+            w = torch.bmm(qa, data_aug)  # (G, n, M)
+            top = w.amax(dim=-1)
+            # weights below e^-80 of the largest are raised to e^-80: exp stays off the CPU's
+            # very slow denormal path; a sum changes by less than M·e^-80
+            w.sub_(top.unsqueeze(-1)).clamp_(min=-80.0).exp_()
+            total = w.sum(-1)
+            values.append(top + torch.log(total) - 0.5 * (qc * qc).sum(-1))
+            if want_grad:
+                grads.append(torch.bmm(w, data) / total.unsqueeze(-1) - qc)
+        n = q.shape[1]
+        if want_grad:
+            ctx.save_for_backward(torch.cat(grads, dim=1)[:, :n])
+        return torch.cat(values, dim=1)[:, :n]
 
     @staticmethod
     def backward(ctx, grad: torch.Tensor):
-        q, data, half = ctx.saved_tensors
-        p, _, total = _softmax_weights(q, data, half)
-        p.div_(total.unsqueeze(-1))
-        g = torch.bmm(p, data) - q  # (G, Q, F)
-        return g * grad.unsqueeze(-1), None, None
+        (g,) = ctx.saved_tensors
+        return g * grad.unsqueeze(-1), None, None, None
 
 
-def _softmax_weights(q: torch.Tensor, data: torch.Tensor, half: torch.Tensor
-                     ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Unnormalised kernel weights ``(G, Q, M)`` relative to each row's largest, that largest
-    log weight ``(G, Q)`` and the row sums ``(G, Q)``. Weights below ``e^-80`` of the largest
-    are raised to ``e^-80``: exp stays off the CPU's very slow denormal path (as in the
-    sampler's draws); a sum changes by less than ``M·e^-80``."""
-    w = torch.baddbmm(-half.unsqueeze(1), q, data.transpose(1, 2))  # q·y − ½‖y‖²
-    top = w.amax(dim=-1)
-    w.sub_(top.unsqueeze(-1)).clamp_(min=-80.0).exp_()
-    return w, top, w.sum(-1)
+def _padded_chunks(q: torch.Tensor, step: int) -> list[torch.Tensor]:
+    """``q`` ``(G, Q, F)`` in chunks of at most ``step`` rows, the last padded with zero rows
+    to at least :data:`_MIN_ROWS` (see there)."""
+    chunks = list(q.split(max(step, _MIN_ROWS), dim=1))
+    last = chunks[-1]
+    if last.shape[1] < _MIN_ROWS:
+        pad = last.new_zeros(last.shape[0], _MIN_ROWS - last.shape[1], last.shape[2])
+        chunks[-1] = torch.cat([last, pad], dim=1)
+    return chunks
 
 
 def _features(bands: torch.Tensor, dofs: torch.Tensor, parents: torch.Tensor, W: int,
