@@ -9,13 +9,13 @@ import pytest
 import torch
 
 from torchtexture import StyleModel
-from torchtexture.analysis.phases import find_feet
+from torchtexture.analysis.phases import find_feet, phase_progress
 from torchtexture.motion.features import RootStart
 from torchtexture.motion.limbs import Limbs, limb_kinematics
 from torchtexture.motion.soles import sole
 from torchtexture.physics import build_humanoid, check, mujoco_to_bvh, replay
 from torchtexture.physics.replay import box_corners
-from torchtexture.style.refine import RefineParams, _slots
+from torchtexture.style.refine import RefineParams, _roughness, _slots
 from torchtexture.style.window_density import WindowDensity, _LogSumKernels
 
 FAST = RefineParams()
@@ -62,6 +62,43 @@ def test_window_density_matches_a_brute_force_kde():
     ref = torch.logsumexp(-0.5 * (z**2).sum(-1), -1) - math.log(len(data)) \
         - 6 * math.log(0.3) - 3 * math.log(2 * math.pi)
     torch.testing.assert_close(lp[0], ref.mean())
+
+
+def test_window_density_of_a_character_does_not_depend_on_its_batch(model):
+    """The soft term's value and gradient for one character are bit for bit the same alone
+    and among others (a phase with a single scored frame included), and reading a table of
+    only some columns gives what the full table gives."""
+    prob = model.refine_problem()
+    bands, phases = model.sample_tables(5, seconds=2, seed=2)
+    progress = torch.as_tensor(np.stack([phase_progress(r) for r in phases.numpy()]))
+    slot = _slots(phases, prob.phase_labels)
+    frames = torch.rand(5, bands.shape[2], generator=torch.Generator().manual_seed(0)) < 0.3
+    frames[3] = False
+    frames[3, 20] = True  # one frame of character 3 is scored: a one-row product
+    dens = prob.density_lower
+
+    def grad(x, rows):
+        x = x.float().clone().requires_grad_(True)
+        lp = dens.log_prob(x, slot[rows], progress[rows].float(), frames[rows])
+        lp.sum().backward()
+        return lp.detach(), x.grad
+
+    lp_all, g_all = grad(bands, slice(None))
+    for b in (0, 3):
+        lp_one, g_one = grad(bands[b:b + 1], slice(b, b + 1))
+        assert torch.equal(lp_one[0], lp_all[b]) and torch.equal(g_one[0], g_all[b])
+    cols = torch.cat([prob.lower, torch.arange(1, 4)])
+    sub = dens.on_columns(cols).log_prob(bands.float()[..., cols], slot, progress.float(), frames)
+    assert torch.equal(sub, lp_all)
+    with pytest.raises(ValueError, match="not in the table"):
+        dens.on_columns(prob.lower)
+
+
+def test_roughness_gradient_is_analytic():
+    x = torch.randn(3, 9, 2, 4, dtype=torch.float64, requires_grad=True)
+    ref = (x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]).pow(2).mean((1, 2, 3))
+    torch.testing.assert_close(_roughness(x), ref)
+    assert torch.autograd.gradcheck(_roughness, (x,))
 
 
 def test_limb_fk_matches_full_fk_with_start_and_root_correction(model):

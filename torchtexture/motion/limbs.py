@@ -19,7 +19,7 @@ from .skeleton import axis_rotation_y, euler_to_matrix, forward_kinematics
 
 @dataclass(frozen=True)
 class Limbs:
-    """Index maps of a sub-skeleton: ``joints`` ``(L,)`` skeleton indices, parents first;
+    """Index maps of a sub-skeleton: ``joints`` ``(L,)`` skeleton indices in level order;
     ``parents`` ``(L,)`` positions in ``joints`` (-1 root); per joint its rotation DOF columns
     in the full DOF vector and Euler order, and its position DOF columns."""
 
@@ -33,7 +33,10 @@ class Limbs:
     def of(cls, spec: FeatureSpec, targets: Sequence[int]) -> Limbs:
         """The chains from the root to every joint in ``targets``."""
         skel = spec.skeleton
-        keep = sorted({j for t in targets for j in skel.chain(int(t))})
+        chains = {j for t in targets for j in skel.chain(int(t))}
+        # in level order (by depth, so parents first): forward kinematics takes a level as a
+        # slice
+        keep = sorted(chains, key=lambda j: (len(skel.chain(j)), j))
         where = {j: k for k, j in enumerate(keep)}
         col_of = {c: i for i, c in enumerate(spec.channels) if c >= 0}
         rot, orders, pos = [], [], []
@@ -80,30 +83,35 @@ def limb_kinematics(spec: FeatureSpec, limbs: Limbs, table: torch.Tensor, fps: f
             [root_offset[..., 0], torch.zeros_like(root_offset[..., 0]), root_offset[..., 1]],
             dim=-1)
         heading = heading + root_offset[..., 2]
-    # local rotations: every joint of one Euler order in one closed-form call
+    # local rotations: every joint of one Euler order in one closed-form call (a joint
+    # without rotation channels turns by zero angles: exactly the identity)
     lead = full.shape[:-1]
     L = len(limbs.joints)
-    rot = torch.eye(3, dtype=full.dtype).expand(*lead, L, 3, 3)
     groups: dict[str, list[int]] = {}
     for k, order in enumerate(limbs.orders):
         if limbs.rot_cols[k]:
             groups.setdefault(order, []).append(k)
-    if groups:
+    if len(groups) <= 1:
+        order = next(iter(groups), "ZYX")
+        pad = torch.nn.functional.pad(full, (0, 1))  # a zero column for absent channels
+        zero = full.shape[-1]
+        cols = torch.as_tensor([c for k in range(L) for c in
+                                (limbs.rot_cols[k] or (zero,) * len(order))])
+        rot = euler_to_matrix(pad.index_select(-1, cols).view(*lead, L, len(order)), order)
+    else:
         parts, where = [], []
         for order, ks in groups.items():
             cols = torch.as_tensor([c for k in ks for c in limbs.rot_cols[k]])
             ang = full.index_select(-1, cols).view(*lead, len(ks), len(order))
             parts.append(euler_to_matrix(ang, order))
             where += ks
-        got = torch.cat(parts, dim=-3)
         missing = [k for k in range(L) if k not in where]
-        if missing:
-            got = torch.cat([got, rot[..., :len(missing), :, :]], dim=-3)
+        parts.append(torch.eye(3, dtype=full.dtype).expand(*lead, len(missing), 3, 3))
         inverse = torch.as_tensor(np.argsort(where + missing))
-        rot = got.index_select(-3, inverse)
+        rot = torch.cat(parts, dim=-3).index_select(-3, inverse)
     # the root (joint 0, first in ``limbs.joints``) is turned to its heading and placed
-    rot = torch.cat([axis_rotation_y(heading).unsqueeze(-3) @ rot[..., :1, :, :],
-                     rot[..., 1:, :, :]], dim=-3)
+    r_root, r_rest = rot.split([1, L - 1], dim=-3)
+    rot = torch.cat([axis_rotation_y(heading).unsqueeze(-3) @ r_root, r_rest], dim=-3)
     offsets = torch.as_tensor(skel.offsets[list(limbs.joints[1:])], dtype=full.dtype)
     trans = torch.cat([root_pos.unsqueeze(-2), offsets.expand(*lead, L - 1, 3)], dim=-2)
     for k in range(1, L):

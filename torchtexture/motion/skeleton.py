@@ -279,10 +279,10 @@ def euler_to_matrix(angles_deg: torch.Tensor, order: str) -> torch.Tensor:
         ``(..., 3, 3)``.
     """
     rad = torch.deg2rad(angles_deg)
-    cos, sin = torch.cos(rad), torch.sin(rad)
+    cos, sin = torch.cos(rad).unbind(-1), torch.sin(rad).unbind(-1)
     m: list[list] = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]
     for i, a in enumerate(order):
-        m = _entry_product(m, _axis_entries(AXES.index(a), cos[..., i], sin[..., i]))
+        m = _entry_product(m, _axis_entries(AXES.index(a), cos[i], sin[i]))
     return _stack_entries(m, angles_deg.shape[:-1], angles_deg)
 
 
@@ -335,7 +335,9 @@ def forward_kinematics(
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Batched forward kinematics over a parents-first hierarchy.
 
-    Vectorised per depth level: the Python loop runs over tree depth, not joints.
+    Vectorised per depth level: the Python loop runs over tree depth, not joints. The joints
+    are taken in level order (one gather, none if they already are, as :class:`Limbs`
+    orders them), so a level is a slice and its parents are rows of the level before.
 
     Args:
         parents: ``(J,)`` parent indices, ``-1`` for the root.
@@ -349,24 +351,37 @@ def forward_kinematics(
     depth = [0] * J
     for j, p in enumerate(parents):
         depth[j] = 0 if p < 0 else depth[p] + 1
-    levels: dict[int, list[int]] = {}
-    for j, d in enumerate(depth):
-        levels.setdefault(d, []).append(j)
-    world_rot: list[torch.Tensor | None] = [None] * J
-    world_pos: list[torch.Tensor | None] = [None] * J
-    for d in sorted(levels):
-        idx = levels[d]
-        it = torch.as_tensor(idx, device=rotations.device)
-        r_loc = rotations.index_select(-3, it)
-        t_loc = translations.index_select(-2, it)
+    order = sorted(range(J), key=lambda j: (depth[j], j))
+    ordered = order == list(range(J))
+    if not ordered:
+        perm = torch.as_tensor(order, device=rotations.device)
+        rotations = rotations.index_select(-3, perm)
+        translations = translations.index_select(-2, perm)
+    slot = {j: k for k, j in enumerate(order)}  # joint → position in level order
+    sizes = [sum(1 for j in order if depth[j] == d) for d in range(max(depth) + 1)]
+    world_rot: list[torch.Tensor] = []
+    world_pos: list[torch.Tensor] = []
+    start = 0
+    for d, (r_loc, t_loc) in enumerate(zip(rotations.split(sizes, dim=-3),
+                                           translations.split(sizes, dim=-2), strict=True)):
+        n = sizes[d]
         if d == 0:
             r, p = r_loc, t_loc
         else:
-            r_par = torch.stack([world_rot[parents[j]] for j in idx], dim=-3)
-            p_par = torch.stack([world_pos[parents[j]] for j in idx], dim=-2)
-            r = r_par @ r_loc
-            p = p_par + (r_par @ t_loc[..., None])[..., 0]
-        for k, j in enumerate(idx):
-            world_rot[j] = r[..., k, :, :]
-            world_pos[j] = p[..., k, :]
-    return torch.stack(world_pos, dim=-2), torch.stack(world_rot, dim=-3)
+            # parents as rows of the previous level (one row: broadcast)
+            prev_start = start - sizes[d - 1]
+            rows = [slot[parents[j]] - prev_start for j in order[start:start + n]]
+            r_prev, p_prev = world_rot[-1], world_pos[-1]
+            if r_prev.shape[-3] > 1 and rows != list(range(r_prev.shape[-3])):
+                it = torch.as_tensor(rows, device=rotations.device)
+                r_prev, p_prev = r_prev.index_select(-3, it), p_prev.index_select(-2, it)
+            r = r_prev @ r_loc
+            p = p_prev + (r_prev @ t_loc[..., None])[..., 0]
+        world_rot.append(r)
+        world_pos.append(p)
+        start += n
+    pos, rot = torch.cat(world_pos, dim=-2), torch.cat(world_rot, dim=-3)
+    if not ordered:
+        inv = torch.as_tensor(np.argsort(order), device=rotations.device)
+        pos, rot = pos.index_select(-2, inv), rot.index_select(-3, inv)
+    return pos, rot

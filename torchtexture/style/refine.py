@@ -94,7 +94,7 @@ class RefineParams:
 
     iterations: int = 150
     min_iterations: int = 30
-    final_iterations: int = 15
+    final_iterations: int = 5
     lr: float = 0.05
     lr_end: float = 0.02
     soft: float = 1.0
@@ -194,7 +194,9 @@ class FootGeometry:
             so = self.soles[s]
             idx = torch.as_tensor([where[int(j)] for j in so.joints])
             local = torch.as_tensor(so.local, dtype=pos.dtype)
-            p = pos.index_select(-2, idx) + (rot.index_select(-3, idx) @ local[..., None])[..., 0]
+            # R @ v as a weighted sum of R's columns: the fixed offsets make it elementwise
+            p = pos.index_select(-2, idx) + (rot.index_select(-3, idx) * local.unsqueeze(-2)
+                                             ).sum(-1)
             out.append(p)
         return torch.stack(out, dim=-3)
 
@@ -333,12 +335,37 @@ def _slots(phases: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     return lut[phases]
 
 
-def _second_diff(x: torch.Tensor, dim: int) -> torch.Tensor:
-    n = x.shape[dim]
-    if n < 3:
-        return x.new_zeros(())
-    a, b, c = x.narrow(dim, 0, n - 2), x.narrow(dim, 1, n - 2), x.narrow(dim, 2, n - 2)
-    return (a - 2 * b + c).pow(2)
+def _roughness(x: torch.Tensor) -> torch.Tensor:
+    """Mean squared second difference along time of ``x`` ``(B, T, ...)`` → ``(B,)``."""
+    return _Roughness.apply(x)
+
+
+class _Roughness(torch.autograd.Function):
+    """:func:`_roughness` with its gradient written out: one scatter of the second
+    differences instead of autograd's three zero-filled slices of ``x``."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        if x.shape[1] < 3:
+            ctx.short = True
+            return x.new_zeros(x.shape[0])
+        ctx.short = False
+        d = x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]
+        ctx.save_for_backward(d)
+        ctx.shape = x.shape
+        return d.pow(2).flatten(1).mean(1)
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        if ctx.short:
+            return None
+        (d,) = ctx.saved_tensors
+        g = d * (2.0 / d[0].numel() * grad).view(-1, *([1] * (d.dim() - 1)))
+        out = g.new_zeros(ctx.shape)
+        out[:, :-2] += g
+        out[:, 1:-1] -= 2 * g
+        out[:, 2:] += g
+        return out
 
 
 def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan],
@@ -474,10 +501,9 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         floor = p.floor * floor_v.pow(2).mean((1, 2, 3)) / 0.01**2
         soft = (fl * 0.0 if density is None else
                 -density.log_prob_frames(x, rows(slot, sel), rows(prog, sel), rows(use, sel)))
-        smooth = (_second_diff(zl, 1).mean((1, 2, 3)) +
-                  _second_diff(o / OFF_UNIT, 1).mean((1, 2)) * (OFF_UNIT / 0.01) ** 2)
+        smooth = _roughness(zl) + _roughness(o / OFF_UNIT) * (OFF_UNIT / 0.01) ** 2
         if full:
-            smooth = smooth + _second_diff(rows(z_up, sel), 1).mean((1, 2, 3))
+            smooth = smooth + _roughness(rows(z_up, sel))
         root_xz = pos[..., 0, :][..., [0, 2]]
         # the correction may not make the pelvis jump to reach a foot: the root's acceleration
         # stays under root_accel, or under the sampled path's own where that is higher (the
@@ -514,7 +540,6 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     iters = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=bool)
     n_ramp = max(1, int(p.ramp * p.iterations))
-    frozen_z, frozen_o = z_low.detach().clone(), [v.detach().clone() for v in offs]
     bar = tqdm(total=p.iterations + p.final_iterations, desc="refining", unit="step",
                disable=not show_progress, leave=False)
     for i in range(p.iterations):
@@ -531,13 +556,6 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         opt.zero_grad(set_to_none=True)
         per_char.sum().backward()  # a stopped character is not computed: its gradient is 0
         opt.step()
-        with torch.no_grad():  # a stopped character keeps its values (Adam has momentum)
-            still = ~active
-            z_low[still] = frozen_z[still]
-            frozen_z[active] = z_low[active]
-            for v, f in zip(offs, frozen_o, strict=True):
-                v[still] = f[still]
-                f[active] = v[active]
         iters[active.numpy()] += 1
         row = record("main", i, tm, w_hard)
         bar.update(1)
@@ -550,6 +568,12 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
             active &= ~torch.as_tensor(done)
             if not bool(active.any()):
                 break
+            if done.any():
+                # a stopped character keeps its values: with its momentum zeroed and its
+                # gradient zero, Adam's update of it is exactly zero
+                with torch.no_grad():
+                    for v in (z_low, *offs):
+                        opt.state[v]["exp_avg"][torch.as_tensor(done)] = 0.0
 
     # ----------------------------------------------------------------- last pass
     legs = prob.leg_of.clone()

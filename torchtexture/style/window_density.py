@@ -40,6 +40,9 @@ class WindowDensity:
         inv_sigma: ``(G, F)`` 1 / bandwidth (0 for unused parent slots).
         log_norm: ``(G,)`` log normaliser of one kernel, ``Σ log σ + F/2 log 2π``.
         progress: whether the last feature is the phase progress.
+        column_scale: ``(K, N)`` 1 / bandwidth of every column of the table read (a window
+            value and a parent value of a DOF have that DOF's bandwidth), so a query is
+            whitened by scaling the table once, before its windows are gathered.
     """
 
     dofs: torch.Tensor
@@ -51,6 +54,7 @@ class WindowDensity:
     inv_sigma: torch.Tensor
     log_norm: torch.Tensor
     progress: bool
+    column_scale: torch.Tensor
 
     @property
     def num_features(self) -> int:
@@ -107,7 +111,8 @@ class WindowDensity:
             half.append((0.5 * (d**2).sum(-1)).to(dtype))
         return cls(dofs, parents, W, torch.as_tensor(list(phase_labels)), data, half,
                    inv.reshape(G, F).to(dtype), log_norm.reshape(G).to(dtype),
-                   progress_bandwidth is not None)
+                   progress_bandwidth is not None,
+                   (1.0 / sigma.double().clamp(min=1e-12)).to(dtype))
 
     def on_columns(self, columns: torch.Tensor) -> WindowDensity:
         """The same densities reading a table of only ``columns`` ``(C,)`` of the DOF table:
@@ -123,7 +128,8 @@ class WindowDensity:
             raise ValueError(f"columns {missing} of the densities are not in the table")
         parents = torch.where(self.parents >= 0, pos[self.parents.clamp(min=0)],
                               self.parents)
-        return replace(self, dofs=pos[self.dofs], parents=parents)
+        return replace(self, dofs=pos[self.dofs], parents=parents,
+                       column_scale=self.column_scale[:, cols])
 
     def log_prob(self, bands: torch.Tensor, phase_slot: torch.Tensor,
                  progress: torch.Tensor | None = None, frames: torch.Tensor | None = None,
@@ -175,16 +181,19 @@ class WindowDensity:
             return x.sum((1, 2, 3)) * 0.0
         counts = torch.bincount(flat_slot[rows], minlength=len(self.data)).tolist()
         offs = torch.arange(-W, W + 1)
-        win = x.reshape(B * T, K, C).index_select(0, (rows.unsqueeze(1) + offs).reshape(-1))
+        xs = (x.to(dt) * self.column_scale.view(1, 1, K, C)).reshape(B * T, K, C)  # whitened
+        win = xs.index_select(0, (rows.unsqueeze(1) + offs).reshape(-1))
         win = win.view(Q, 2 * W + 1, K, C)
-        own = win if torch.equal(self.dofs, torch.arange(C)) else win.index_select(-1, self.dofs)
+        d0 = int(self.dofs[0])
+        own = win.narrow(-1, d0, S) if torch.equal(self.dofs, torch.arange(d0, d0 + S)) \
+            else win.index_select(-1, self.dofs)
         par = win[:, W].index_select(-1, self.parents.clamp(min=0).flatten()).view(Q, K, S, P)
-        par = par * (self.parents >= 0).to(x.dtype)
-        parts = [own.permute(2, 3, 0, 1), par.permute(1, 2, 0, 3)]  # (K, S, Q, ·)
+        par = par * (self.parents >= 0).to(dt)
+        parts = [own.permute(0, 2, 3, 1), par]  # (Q, K, S, ·)
         if self.progress:
-            pr = progress.reshape(B * T).index_select(0, rows).to(x.dtype)
-            parts.append(pr.view(1, 1, Q, 1).expand(K, S, Q, 1))
-        qp = torch.cat(parts, -1).reshape(G, Q, F).to(dt) * self.inv_sigma.unsqueeze(1)
+            pr = progress.reshape(B * T).index_select(0, rows).to(dt) * self.inv_sigma[0, -1]
+            parts.append(pr.view(Q, 1, 1, 1).expand(Q, K, S, 1))
+        qp = torch.cat(parts, -1).view(Q, G, F).transpose(0, 1)  # (G, Q, F), whitened
         lps = []
         for p, q_p in enumerate(qp.split(counts, dim=1)):
             if q_p.shape[1] == 0:
