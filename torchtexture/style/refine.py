@@ -194,9 +194,7 @@ class FootGeometry:
             so = self.soles[s]
             idx = torch.as_tensor([where[int(j)] for j in so.joints])
             local = torch.as_tensor(so.local, dtype=pos.dtype)
-            # R @ v as a weighted sum of R's columns: the fixed offsets make it elementwise
-            p = pos.index_select(-2, idx) + (rot.index_select(-3, idx) * local.unsqueeze(-2)
-                                             ).sum(-1)
+            p = pos.index_select(-2, idx) + (rot.index_select(-3, idx) @ local[..., None])[..., 0]
             out.append(p)
         return torch.stack(out, dim=-3)
 

@@ -95,9 +95,11 @@ def refine_problem(model, window: int = 4) -> RefineProblem:
     spec = model.spec_
     skel = spec.skeleton
     fd = find_feet(skel, model.feet)
-    limbs = Limbs.of(spec, [fd[s].tip for s in SIDES] + [fd[s].toe for s in SIDES])
-    geom = FootGeometry(limbs, {s: sole(skel, fd[s]) for s in SIDES},
-                        {s: flat_foot(skel, fd[s]) for s in SIDES})
+    soles = {s: sole(skel, fd[s]) for s in SIDES}
+    # the chains down to the joints the sole points hang from (not to the toe tips: those
+    # end sites carry no DOF and no sole point)
+    limbs = Limbs.of(spec, sorted({int(j) for so in soles.values() for j in so.joints}))
+    geom = FootGeometry(limbs, soles, {s: flat_foot(skel, fd[s]) for s in SIDES})
     joints = spec.dof_joints
     in_limb = np.isin(joints, limbs.joints)
     # the root's velocities and yaw rate stay as sampled: refinement moves the path through
