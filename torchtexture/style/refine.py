@@ -48,6 +48,7 @@ from ..analysis.gait import GaitStats
 from ..motion.features import FeatureSpec
 from ..motion.limbs import Limbs, limb_kinematics
 from ..motion.soles import FlatFoot, Sole
+from .adam import RowAdam
 from .plan import SIDES, FootPlan
 from .window_density import WindowDensity
 
@@ -533,7 +534,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         return row
 
     # ----------------------------------------------------------------- main loop
-    opt = torch.optim.Adam([z_low, *offs], lr=p.lr, betas=p.betas, eps=p.eps)
+    opt = RowAdam([z_low, *offs], lr=p.lr, betas=p.betas, eps=p.eps)
     active = torch.ones(B, dtype=torch.bool)
     iters = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=bool)
@@ -544,14 +545,13 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         frac = min(1.0, i / n_ramp)
         w_hard = p.hard[0] * (p.hard[1] / p.hard[0]) ** frac
         lr = p.lr * (p.lr_end / p.lr) ** (i / max(1, p.iterations - 1))
-        for group in opt.param_groups:
-            group["lr"] = lr
+        opt.lr = lr
         # only the characters still moving are computed; the others keep their values
         sel = None if bool(active.all()) else torch.nonzero(active).flatten()
         tm = terms(dens_low, frames_subset(active), sel, full=False)
         per_char = (p.soft * tm["soft"] + w_hard * (tm["plant"] + tm["floor"] + tm["accel"]) +
                     p.smooth * tm["smooth"] + p.path * tm["path"])
-        opt.zero_grad(set_to_none=True)
+        opt.zero_grad()
         per_char.sum().backward()  # a stopped character is not computed: its gradient is 0
         opt.step()
         iters[active.numpy()] += 1
@@ -567,11 +567,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
             if not bool(active.any()):
                 break
             if done.any():
-                # a stopped character keeps its values: with its momentum zeroed and its
-                # gradient zero, Adam's update of it is exactly zero
-                with torch.no_grad():
-                    for v in (z_low, *offs):
-                        opt.state[v]["exp_avg"][torch.as_tensor(done)] = 0.0
+                opt.hold(torch.as_tensor(done))  # a stopped character keeps its values
 
     # ----------------------------------------------------------------- last pass
     legs = prob.leg_of.clone()
@@ -585,12 +581,12 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     free_low = free_low.unsqueeze(2)  # (B, T, 1, S_l)
     w_hard = p.hard[1]
     if p.final_iterations > 0:
-        opt2 = torch.optim.Adam([z_low, z_up], lr=p.lr * 0.5, betas=p.betas, eps=p.eps)
+        opt2 = RowAdam([z_low, z_up], lr=p.lr * 0.5, betas=p.betas, eps=p.eps)
         for i in range(p.final_iterations):
             tm = terms(prob.density_all, frames_subset())
             per_char = (p.soft * tm["soft"] + w_hard * (tm["floor"] + tm["plant"] + tm["accel"]) +
                         p.smooth * tm["smooth"])
-            opt2.zero_grad(set_to_none=True)
+            opt2.zero_grad()
             per_char.sum().backward()
             with torch.no_grad():
                 z_low.grad *= free_low
