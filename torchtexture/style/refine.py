@@ -95,7 +95,7 @@ class RefineParams:
 
     iterations: int = 150
     min_iterations: int = 30
-    final_iterations: int = 5
+    final_iterations: int = 15
     lr: float = 0.05
     lr_end: float = 0.02
     soft: float = 1.0
