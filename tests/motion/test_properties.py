@@ -93,3 +93,20 @@ def test_bands_sum_to_the_signal(x, frames, dofs, k):
 @given(m=motions(max_joints=4))
 def test_resample_to_the_same_rate_is_the_identity(m):
     np.testing.assert_array_equal(m.resample(m.fps).channels, m.channels)
+
+
+@PROPS
+@given(m=motions())
+def test_limb_fk_matches_the_skeletons_fk(m):
+    """Limb FK (closed-form Euler matrices grouped by order, levels as slices) gives every
+    joint where the skeleton's own FK puts it, whatever the channel orders and position
+    channels."""
+    from torchtexture.motion.limbs import Limbs, limb_kinematics
+
+    spec = FeatureSpec.from_motions([m])
+    table, start = spec.encode(m)
+    joints = list(range(m.skeleton.num_joints))[::-1]
+    limbs = Limbs.of(spec, joints)
+    pos, rot = limb_kinematics(spec, limbs, torch.as_tensor(table), m.fps, start=start)
+    want = m.positions()[:, list(limbs.joints)]
+    np.testing.assert_allclose(pos.numpy(), want, atol=1e-6)

@@ -215,3 +215,28 @@ def test_refinement_reports_what_it_cannot_reach(model):
 def test_phase_slots_map_labels():
     labels = torch.tensor([0, 2, 3])
     np.testing.assert_array_equal(_slots(torch.tensor([[3, 0, 2]]), labels).numpy(), [[2, 0, 1]])
+
+
+def test_landing_tethers_follow_the_styles_own_approach(model):
+    """The gait measures how far the style's feet are from where they land (lift off) k frames
+    before (after) — growing with k, walking speed in between — and the refinement's landing
+    tethers use exactly those distances (the fixed speed only without them)."""
+    from torchtexture.style.refine import _reach, plan_targets
+
+    g = model.gait_
+    assert len(g.landing_reach) == len(g.liftoff_reach) == 5 and g.fps == model.fps
+    assert np.all(np.diff(g.landing_reach) > 0) and np.all(np.diff(g.liftoff_reach) > 0)
+    assert 0.1 < g.landing_reach[-1] * model.fps / 5 < 2 * g.speed
+    assert g.reach(2 / model.fps) == pytest.approx(g.landing_reach[1])
+    assert g.reach(2.5 / model.fps, lift=True) == pytest.approx(
+        0.5 * (g.liftoff_reach[1] + g.liftoff_reach[2]))
+    assert g.reach(6 / model.fps) is None
+    prm = RefineParams()
+    assert _reach(None, prm, 0.1, False) == pytest.approx(prm.landing_speed * 0.1)
+    plan = model.plan("straight", steps=6, seed=0)
+    tg = plan_targets([plan], model.refine_problem().geom, prm, swing=g)
+    f = plan.footfalls[2]
+    side = ("left", "right").index(f.foot)
+    for k in range(1, prm.landing_frames + 1):
+        assert float(tg.tether_radius[0, f.start - k, side]) == pytest.approx(
+            g.landing_reach[k - 1], rel=1e-6)

@@ -29,6 +29,7 @@ from .phases import (
 SIDES = ("left", "right")
 SWING_BINS = 10
 SWING_PERCENTILE = 60.0
+LANDING_FRAMES = 5
 FOOT_LABELS = {"left": (LEFT_FLAT, LEFT_TOE, BOTH_FLAT), "right": (RIGHT_FLAT, RIGHT_TOE,
                                                                     BOTH_FLAT)}
 
@@ -52,6 +53,12 @@ class GaitStats:
         swing_height: ``(SWING_BINS,)`` how high a swinging foot's lowest sole point is
             through its swing (toe off → heel strike, in equal bins of progress): the 60th
             percentile over the takes' swings, metres above the take's floor.
+        landing_reach, liftoff_reach: ``(LANDING_FRAMES,)`` how far (m, horizontally) the
+            sole point that touches down first is from where it lands ``k = 1, 2, …``
+            frames before (the one that lifts off last, ``k`` frames after it lifts off):
+            the median over the takes' footfalls — how the style's feet come in to land
+            and leave; the frames are the takes' (``fps``).
+        fps: the frame rate those frames are at.
     """
 
     step_length: float
@@ -67,9 +74,25 @@ class GaitStats:
     speed: float
     leg_length: float
     swing_height: tuple[float, ...] = ()
+    landing_reach: tuple[float, ...] = ()
+    liftoff_reach: tuple[float, ...] = ()
+    fps: float = 0.0
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def reach(self, seconds: float, lift: bool = False) -> float | None:
+        """How far (m) a landing foot is from where it lands ``seconds`` before touch-down
+        (``lift``: after lift-off, from where it lifted off), from :attr:`landing_reach`
+        (:attr:`liftoff_reach`) at the takes' frame rate; ``None`` beyond what they
+        measured."""
+        r = self.liftoff_reach if lift else self.landing_reach
+        if not r or not self.fps:
+            return None
+        times = np.arange(len(r) + 1) / self.fps
+        if seconds > times[-1] + 1e-9:
+            return None
+        return float(np.interp(seconds, times, (0.0, *r)))
 
     def swing_floor(self, progress: np.ndarray) -> np.ndarray:
         """Least height (m) of a swinging foot at ``progress`` ``(N,)`` through its swing."""
@@ -104,6 +127,8 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     fwd_axis = {s: flat_foot(skel, fd[s]).forward for s in SIDES}
     soles = {s: sole(skel, fd[s]) for s in SIDES}
     swing: list[list[float]] = [[] for _ in range(SWING_BINS)]
+    landing: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
+    liftoff: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
     for m, c in zip(motions, contacts, strict=True):
         pos, rot = _fk(m)
         for s in SIDES:
@@ -111,6 +136,17 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
             pts = pos[:, so.joints] + np.einsum("tpij,pj->tpi", rot[:, so.joints], so.local)
             low = pts[..., 1].min(axis=1) - c.floor
             own = sorted((st.start, st.end) for st in c.steps if st.foot == s)
+            for a, e in own:
+                if a == 0 or e >= m.num_frames:  # cut by the take: no whole approach
+                    continue
+                first, last = np.argmin(pts[a, :, 1]), np.argmin(pts[e - 1, :, 1])
+                for k in range(1, LANDING_FRAMES + 1):
+                    if a - k >= 0:
+                        landing[k - 1].append(float(np.linalg.norm(
+                            (pts[a - k, first] - pts[a, first])[[0, 2]])))
+                    if e - 1 + k < m.num_frames:
+                        liftoff[k - 1].append(float(np.linalg.norm(
+                            (pts[e - 1 + k, last] - pts[e - 1, last])[[0, 2]])))
             for (_, e0), (s1, _) in zip(own[:-1], own[1:], strict=True):
                 if s1 - e0 < 2:
                     continue
@@ -162,7 +198,18 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
         step_time_std, stance / step_time, _mean_std(flats, 0.8)[0],
         {s: _mean_std(toe_out[s], 0.0)[0] for s in SIDES}, _mean_std(overlaps, 0.0)[0],
         _mean_std(speeds, 0.0)[0], float(max(legs)),
-        tuple(float(np.percentile(v, SWING_PERCENTILE)) if v else 0.0 for v in swing))
+        tuple(float(np.percentile(v, SWING_PERCENTILE)) if v else 0.0 for v in swing),
+        _medians(landing), _medians(liftoff), float(motions[0].fps))
+
+
+def _medians(per_k: list[list[float]]) -> tuple[float, ...]:
+    """Medians of the first lists that have values (an empty tuple if the first is empty)."""
+    out = []
+    for v in per_k:
+        if not v:
+            break
+        out.append(float(np.median(v)))
+    return tuple(out)
 
 
 def _fk(m) -> tuple[np.ndarray, np.ndarray]:

@@ -76,8 +76,10 @@ class RefineParams:
         clearance, clearance_frames: a free foot further than ``clearance_frames`` from its
             footfalls stays this high.
         landing_frames, landing_speed: on this many frames before a footfall (and after it),
-            the foot is within ``landing_speed`` × time of where it lands (lifts off): it
-            slows down to land, as a real foot does, instead of stopping dead.
+            the foot is no further from where it lands (lifts off) than the style's own feet
+            are at that time (:meth:`GaitStats.reach`, the takes' median), else than
+            ``landing_speed`` × time: it comes in to land and leaves as the style's feet do,
+            instead of stopping dead or skimming the floor at speed.
         tolerance: a character is done when every pinned point is this close to its target
             and no sole point is below the floor by more than this.
         miss: a footfall whose worst pinned point is further than this is reported missed.
@@ -109,7 +111,7 @@ class RefineParams:
     approach_height: float = 0.008
     clearance: float = 0.015
     clearance_frames: int = 3
-    landing_frames: int = 3
+    landing_frames: int = 4
     landing_speed: float = 0.4
     tolerance: float = 0.003
     miss: float = 0.005
@@ -262,12 +264,11 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
                 pin[b, a:f.heel_off, i] = True
                 pin[b, f.heel_off:e, i] = ball
                 for k in range(1, params.landing_frames + 1):
-                    r = params.landing_speed * k / plan.fps
-                    for t, t_ref in ((a - k, a), (e - 1 + k, e - 1)):
+                    for t, t_ref, lift in ((a - k, a, False), (e - 1 + k, e - 1, True)):
                         if 0 <= t < T and not planted[b, t, i]:
                             tether[b, t, i] = target[b, t_ref, i]
                             tmask[b, t, i] = pin[b, t_ref, i]
-                            tradius[b, t, i] = r
+                            tradius[b, t, i] = _reach(swing, params, k / plan.fps, lift)
                 planted[b, a:e, i] = True
                 m = params.clearance_frames
                 near[max(0, a - m):min(T, e + m)] = True
@@ -294,6 +295,14 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
     return Targets(t(target), torch.as_tensor(pin), t(tether), torch.as_tensor(tmask),
                    t(tradius), t(low), torch.as_tensor(planted), t(path),
                    torch.as_tensor(has_path))
+
+
+def _reach(gait: GaitStats | None, params: RefineParams, seconds: float, lift: bool) -> float:
+    """How far a foot may be from where it lands (lifts off) ``seconds`` before (after): as
+    far as the style's own feet are (:meth:`GaitStats.reach`), else ``landing_speed`` ×
+    ``seconds``."""
+    r = None if gait is None else gait.reach(seconds, lift)
+    return params.landing_speed * seconds if r is None else r
 
 
 @dataclass(frozen=True)
