@@ -1,15 +1,16 @@
 """How fast a foot comes in to land and leaves after lift-off: real takes vs refined walks.
 
-    python eval/landing_speeds.py [--takes 35_01 35_02] [-n 10] [--landing-speed 0.2 ...]
+    python eval/landing_speeds.py [--takes 35_01 35_02] [-n 10] [--fixed 0.4 ...]
 
 For every footfall (the real takes': from the contact detector, ``FootPlan.from_motion``;
 the refined walks': their plans), the foot point lowest at touch-down (at lift-off) is
 followed ``k`` frames back (forward), and its horizontal distance from where it lands (lifts
 off) is divided by ``k`` frames' time: the mean speed over its last (first) ``k`` frames,
 median over footfalls. The sole points are the MuJoCo humanoid's foot-box corners, as in
-``torchtexture check``. Each ``--landing-speed`` value refines the same walks (own timeline
-plans, default ``RefineParams`` otherwise) and adds a row, with the check's skate ratio.
-This is what ``RefineParams.landing_speed`` was chosen from (README, "Refinement").
+``torchtexture check``. Rows: the real takes; walks refined with the default ``RefineParams``
+(tethers from the style's own landings, ``GaitStats.reach``, over 4 frames); and, per
+``--fixed`` speed, the same walks refined with that fixed bound over 3 frames (0.4 m/s was the
+default before), each with the check's skate ratio (README, "Refinement").
 """
 
 from __future__ import annotations
@@ -59,7 +60,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--takes", nargs="+", default=["35_01", "35_02"])
     p.add_argument("-n", type=int, default=10, help="refined walks per row (10 s each)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--landing-speed", type=float, nargs="+", default=[0.4, 0.2])
+    p.add_argument("--fixed", type=float, nargs="*", default=[0.4],
+                   help="fixed landing speeds (m/s) to compare, over 3 frames")
     args = p.parse_args(argv)
     real = [read_bvh(cmu_take(t)) for t in args.takes]
     model = StyleModel().fit(real)
@@ -79,11 +81,14 @@ def main(argv: list[str] | None = None) -> int:
               + " | ".join(f"{a[k]:.2f}" for k in K) + f" | {ratio:.3f} |", flush=True)
 
     row(f"real {' + '.join(args.takes)}", takes, [FootPlan.from_motion(t) for t in takes])
-    for v in args.landing_speed:
-        prm = replace(RefineParams(), landing_speed=v)
+    runs = [("refined, the style's own landings (default)", RefineParams())]
+    runs += [(f"refined, fixed {v:g} m/s over 3 frames", replace(RefineParams(), landing_speed=v,
+                                                               landing_frames=3))
+             for v in args.fixed]
+    for label, prm in runs:
         syn = model.synthesize(args.n, seconds=10.0, seed=args.seed, refine=True,
                                refine_params=prm)
-        row(f"refined, landing_speed {v:g} (n = {args.n})", syn.motions, syn.plans)
+        row(f"{label}, n = {args.n}", syn.motions, syn.plans)
     return 0
 
 

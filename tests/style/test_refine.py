@@ -221,7 +221,7 @@ def test_landing_tethers_follow_the_styles_own_approach(model):
     """The gait measures how far the style's feet are from where they land (lift off) k frames
     before (after) — growing with k, walking speed in between — and the refinement's landing
     tethers use exactly those distances (the fixed speed only without them)."""
-    from torchtexture.style.refine import _reach, plan_targets
+    from torchtexture.style.refine import LANDING_SPEED, _reach, plan_targets
 
     g = model.gait_
     assert len(g.landing_reach) == len(g.liftoff_reach) == 5 and g.fps == model.fps
@@ -232,7 +232,9 @@ def test_landing_tethers_follow_the_styles_own_approach(model):
         0.5 * (g.liftoff_reach[1] + g.liftoff_reach[2]))
     assert g.reach(6 / model.fps) is None
     prm = RefineParams()
-    assert _reach(None, prm, 0.1, False) == pytest.approx(prm.landing_speed * 0.1)
+    assert _reach(None, prm, 0.1, False) == pytest.approx(LANDING_SPEED * 0.1)
+    fixed = RefineParams(landing_speed=0.3)
+    assert _reach(g, fixed, 0.1, False) == pytest.approx(0.03)
     plan = model.plan("straight", steps=6, seed=0)
     tg = plan_targets([plan], model.refine_problem().geom, prm, swing=g)
     f = plan.footfalls[2]

@@ -77,9 +77,10 @@ class RefineParams:
             footfalls stays this high.
         landing_frames, landing_speed: on this many frames before a footfall (and after it),
             the foot is no further from where it lands (lifts off) than the style's own feet
-            are at that time (:meth:`GaitStats.reach`, the takes' median), else than
-            ``landing_speed`` × time: it comes in to land and leaves as the style's feet do,
-            instead of stopping dead or skimming the floor at speed.
+            are at that time (``landing_speed=None``: :meth:`GaitStats.reach`, the takes'
+            median; :data:`LANDING_SPEED` × time where the style has no such figure), or
+            than ``landing_speed`` (m/s) × time: it comes in to land and leaves as the
+            style's feet do, instead of stopping dead or skimming the floor at speed.
         tolerance: a character is done when every pinned point is this close to its target
             and no sole point is below the floor by more than this.
         miss: a footfall whose worst pinned point is further than this is reported missed.
@@ -112,7 +113,7 @@ class RefineParams:
     clearance: float = 0.015
     clearance_frames: int = 3
     landing_frames: int = 4
-    landing_speed: float = 0.4
+    landing_speed: float | None = None
     tolerance: float = 0.003
     miss: float = 0.005
     window: int = 4
@@ -297,12 +298,18 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
                    torch.as_tensor(has_path))
 
 
+#: m/s: how fast a landing foot may come in where the style has no landing figures
+LANDING_SPEED = 0.4
+
+
 def _reach(gait: GaitStats | None, params: RefineParams, seconds: float, lift: bool) -> float:
-    """How far a foot may be from where it lands (lifts off) ``seconds`` before (after): as
-    far as the style's own feet are (:meth:`GaitStats.reach`), else ``landing_speed`` ×
-    ``seconds``."""
+    """How far a foot may be from where it lands (lifts off) ``seconds`` before (after): a
+    fixed ``landing_speed`` × ``seconds``, or as far as the style's own feet are
+    (:meth:`GaitStats.reach`), else :data:`LANDING_SPEED` × ``seconds``."""
+    if params.landing_speed is not None:
+        return params.landing_speed * seconds
     r = None if gait is None else gait.reach(seconds, lift)
-    return params.landing_speed * seconds if r is None else r
+    return LANDING_SPEED * seconds if r is None else r
 
 
 @dataclass(frozen=True)
