@@ -10,8 +10,9 @@ phase. Its density is a Gaussian kernel density over the data frames of the same
 the sampler's bandwidths (``sigma_scale`` × each feature's std). The log-likelihood of a whole
 take is the sum over DOFs, bands and frames; :meth:`WindowDensity.log_prob` evaluates it
 exactly (every kernel of the phase, no nearest-neighbour cut), batched over characters ×
-bands × DOFs, in query chunks whose kernel weights are recomputed in the backward pass (with
-the analytic gradient), so memory stays bounded whatever the number of characters.
+bands × DOFs, in cache-sized query chunks whose kernel weights give the value and the analytic
+gradient at once (only the gradient, the size of the queries, is kept for the backward pass),
+so memory stays bounded whatever the number of characters.
 """
 
 from __future__ import annotations
