@@ -45,7 +45,7 @@ def test_a_held_row_does_not_move():
     before = x.detach().clone()
     for _ in range(5):
         opt.zero_grad()
-        (x[~held].pow(2).sum()).backward()  # the held rows are not computed: zero gradient
+        x.pow(2).sum().backward()  # held rows get a gradient too: it is ignored
         opt.step()
     assert torch.equal(x.detach()[held], before[held])
     assert not torch.equal(x.detach()[~held], before[~held])

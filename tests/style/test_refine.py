@@ -194,8 +194,8 @@ def test_refinement_is_deterministic_and_per_character(model, refined):
     assert torch.equal(again.bands, refined.bands)
     alone = model.synthesize(1, seconds=3, seed=5, refine=True, refine_params=FAST,
                              first_index=1)
-    np.testing.assert_allclose(alone.motions[0].positions(), refined.motions[1].positions(),
-                               atol=1e-4)
+    assert torch.equal(alone.bands[0], refined.bands[1])  # bit for bit
+    assert torch.equal(alone.root_offset[0], refined.root_offset[1])
 
 
 def test_refinement_reports_what_it_cannot_reach(model):
@@ -231,7 +231,10 @@ def test_landing_tethers_follow_the_styles_own_approach(model):
     assert g.reach(2.5 / model.fps, lift=True) == pytest.approx(
         0.5 * (g.liftoff_reach[1] + g.liftoff_reach[2]))
     assert g.reach(6 / model.fps) is None
+    beyond = g.reach(7 / model.fps, beyond_speed=0.4)
+    assert beyond == pytest.approx(g.landing_reach[-1] + 0.4 * 2 / model.fps)
     prm = RefineParams()
+    assert _reach(g, prm, 7 / model.fps, False) == pytest.approx(beyond)
     assert _reach(None, prm, 0.1, False) == pytest.approx(LANDING_SPEED * 0.1)
     fixed = RefineParams(landing_speed=0.3)
     assert _reach(g, fixed, 0.1, False) == pytest.approx(0.03)

@@ -53,11 +53,12 @@ class GaitStats:
         swing_height: ``(SWING_BINS,)`` how high a swinging foot's lowest sole point is
             through its swing (toe off → heel strike, in equal bins of progress): the 60th
             percentile over the takes' swings, metres above the take's floor.
-        landing_reach, liftoff_reach: ``(LANDING_FRAMES,)`` how far (m, horizontally) the
-            sole point that touches down first is from where it lands ``k = 1, 2, …``
-            frames before (the one that lifts off last, ``k`` frames after it lifts off):
-            the median over the takes' footfalls — how the style's feet come in to land
-            and leave; the frames are the takes' (``fps``).
+        landing_reach, liftoff_reach: up to ``(LANDING_FRAMES,)`` how far (m,
+            horizontally) the sole point that touches down first is from where it lands
+            ``k = 1, 2, …`` frames before (the one that lifts off last, ``k`` frames after it
+            lifts off): the median over the takes' footfalls — how the style's feet come in
+            to land and leave; shorter (or empty) where the takes have no footfall with that
+            many frames before (after) it; the frames are the takes' (``fps``).
         fps: the frame rate those frames are at.
     """
 
@@ -81,17 +82,21 @@ class GaitStats:
     def to_dict(self) -> dict:
         return asdict(self)
 
-    def reach(self, seconds: float, lift: bool = False) -> float | None:
+    def reach(self, seconds: float, lift: bool = False, beyond_speed: float | None = None
+              ) -> float | None:
         """How far (m) a landing foot is from where it lands ``seconds`` before touch-down
         (``lift``: after lift-off, from where it lifted off), from :attr:`landing_reach`
-        (:attr:`liftoff_reach`) at the takes' frame rate; ``None`` beyond what they
-        measured."""
+        (:attr:`liftoff_reach`) at the takes' frame rate. Beyond what they measured: the
+        last figure plus ``beyond_speed`` (m/s) × the time past it, or ``None`` without a
+        ``beyond_speed`` (and ``None`` whenever there are no figures)."""
         r = self.liftoff_reach if lift else self.landing_reach
         if not r or not self.fps:
             return None
         times = np.arange(len(r) + 1) / self.fps
         if seconds > times[-1] + 1e-9:
-            return None
+            if beyond_speed is None:
+                return None
+            return float(r[-1] + beyond_speed * (seconds - times[-1]))
         return float(np.interp(seconds, times, (0.0, *r)))
 
     def swing_floor(self, progress: np.ndarray) -> np.ndarray:
@@ -137,7 +142,9 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
             low = pts[..., 1].min(axis=1) - c.floor
             own = sorted((st.start, st.end) for st in c.steps if st.foot == s)
             for a, e in own:
-                if a == 0 or e >= m.num_frames:  # cut by the take: no whole approach
+                # only whole footfalls: one the take starts or ends in is left out of both
+                # figures (its own landing or lift-off is not in the take)
+                if a == 0 or e >= m.num_frames:
                     continue
                 first, last = np.argmin(pts[a, :, 1]), np.argmin(pts[e - 1, :, 1])
                 for k in range(1, LANDING_FRAMES + 1):
@@ -199,7 +206,16 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
         {s: _mean_std(toe_out[s], 0.0)[0] for s in SIDES}, _mean_std(overlaps, 0.0)[0],
         _mean_std(speeds, 0.0)[0], float(max(legs)),
         tuple(float(np.percentile(v, SWING_PERCENTILE)) if v else 0.0 for v in swing),
-        _medians(landing), _medians(liftoff), float(motions[0].fps))
+        _medians(landing), _medians(liftoff), _one_rate(motions))
+
+
+def _one_rate(motions: Sequence) -> float:
+    """The frame rate every take is at (the landing figures are counted in its frames)."""
+    rates = {float(m.fps) for m in motions}
+    if len(rates) != 1:
+        raise ValueError(f"gait statistics need takes at one frame rate, got "
+                         f"{sorted(rates)} fps: resample them first")
+    return rates.pop()
 
 
 def _medians(per_k: list[list[float]]) -> tuple[float, ...]:

@@ -336,8 +336,9 @@ def forward_kinematics(
     """Batched forward kinematics over a parents-first hierarchy.
 
     Vectorised per depth level: the Python loop runs over tree depth, not joints. The joints
-    are taken in level order (one gather, none if they already are, as :class:`Limbs`
-    orders them), so a level is a slice and its parents are rows of the level before.
+    are taken in level order (a gather there and one back; none if they already are, as
+    :class:`Limbs` orders them), so a level is a slice and its parents are rows of the level
+    before.
 
     Args:
         parents: ``(J,)`` parent indices, ``-1`` for the root.

@@ -33,6 +33,7 @@ class RowAdam:
         self.steps = 0
         self.exp_avg = [torch.zeros_like(p) for p in self.params]
         self.exp_avg_sq = [torch.zeros_like(p) for p in self.params]
+        self.held: torch.Tensor | None = None  # (B,) bool, rows held still
 
     def zero_grad(self) -> None:
         for p in self.params:
@@ -45,8 +46,11 @@ class RowAdam:
         b1, b2 = self.betas
         step_size = self.lr / (1 - b1 ** self.steps)
         bias2_sqrt = math.sqrt(1 - b2 ** self.steps)
+        held = None if self.held is None else torch.nonzero(self.held).flatten()
         for p, m, v in zip(self.params, self.exp_avg, self.exp_avg_sq, strict=True):
             g = p.grad if p.grad is not None else torch.zeros_like(p)
+            if held is not None and len(held):
+                g.index_fill_(0, held, 0.0)  # held rows get no gradient, whatever made one
             m.lerp_(g, 1 - b1)
             v.mul_(b2).addcmul_(g, g, value=1 - b2)
             denom = (v.sqrt() / bias2_sqrt).add_(self.eps)
@@ -54,8 +58,11 @@ class RowAdam:
 
     @torch.no_grad()
     def hold(self, rows: torch.Tensor) -> None:
-        """Hold the characters ``rows`` (``(B,)`` bool) where they are: their momentum is
-        zeroed, so while their gradient is zero their update is exactly zero."""
+        """Hold the characters ``rows`` (``(B,)`` bool) where they are, from now on: their
+        momentum is zeroed and their gradient is zeroed at every step, so their update is
+        exactly zero."""
+        rows = torch.as_tensor(rows, dtype=torch.bool)
+        self.held = rows.clone() if self.held is None else self.held | rows
         for m in self.exp_avg:
             m[rows] = 0.0
 

@@ -308,7 +308,8 @@ def _reach(gait: GaitStats | None, params: RefineParams, seconds: float, lift: b
     (:meth:`GaitStats.reach`), else :data:`LANDING_SPEED` × ``seconds``."""
     if params.landing_speed is not None:
         return params.landing_speed * seconds
-    r = None if gait is None else gait.reach(seconds, lift)
+    # past the frames the takes measured, the bound keeps growing (never tightens)
+    r = None if gait is None else gait.reach(seconds, lift, beyond_speed=LANDING_SPEED)
     return LANDING_SPEED * seconds if r is None else r
 
 

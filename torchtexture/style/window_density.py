@@ -138,12 +138,15 @@ class WindowDensity:
         """Mean log density per (band, DOF, frame), per character: ``(B,)``.
 
         Args:
-            bands: ``(B, K, T, D)`` band values (all DOF columns).
+            bands: ``(B, K, T, D)`` band values, the columns of the table the densities
+                read (all DOF columns, or those given to :meth:`on_columns`).
             phase_slot: ``(B, T)`` index into ``phase_labels`` of every frame.
             progress: ``(B, T)`` phase progress (needed when the densities use it).
             frames: optional ``(B, T)`` bool, the frames to score (e.g. a random subset); only
                 frames with a full window (``W ≤ t < T − W``) are ever scored.
-            chunk_elements: at most this many kernel weights are held at once.
+            chunk_elements: about this many kernel weights are held at once (a chunk has at
+                least :data:`_MIN_ROWS` query rows, so a phase with many kernels may hold
+                more).
 
         Differentiable with respect to ``bands``. Same as :meth:`log_prob_frames` on
         ``bands.transpose(1, 2)``.
