@@ -323,16 +323,28 @@ class _Builder:
         return len(self.gltf.nodes) - 1
 
     def save(self, path: Path) -> Path:
-        """Blob assembled, data view placed last, written to ``path`` atomically."""
+        """Blob assembled, data view placed last, written to ``path`` atomically. The
+        pieces are dropped as soon as they are joined and the file's chunks are written one
+        by one, so the scene is held about twice, not five times (it is the export's largest
+        allocation: every walker's animation)."""
         data = b"".join(self.data_parts)
+        self.data_parts = []
         dv = self.gltf.bufferViews[self.data_view]
         dv.byteOffset, dv.byteLength = self.offset, len(data)
         self.parts.append(data)
+        del data
         blob = b"".join(self.parts)
+        self.parts = []
         self.gltf.buffers[0].byteLength = len(blob)
         self.gltf.set_binary_blob(blob)
-        return atomic_write(path, lambda tmp: tmp.write_bytes(b"".join(
-            self.gltf.save_to_bytes())))
+        del blob
+
+        def write(tmp: Path) -> None:
+            with tmp.open("wb") as fh:
+                for chunk in self.gltf.save_to_bytes():
+                    fh.write(chunk)
+
+        return atomic_write(path, write)
 
 
 def _bone_prisms(sk: Skeleton) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
