@@ -38,12 +38,12 @@ class WindowDensity:
         phase_labels: ``(Φ,)`` phase label of each table slot.
         data: per phase slot ``(G, M_p, F)`` data features divided by the bandwidth.
         half_sq: per phase slot ``(G, M_p)`` ``½‖data‖²``.
-        inv_sigma: ``(G, F)`` 1 / bandwidth (0 for unused parent slots).
         log_norm: ``(G,)`` log normaliser of one kernel, ``Σ log σ + F/2 log 2π``.
-        progress: whether the last feature is the phase progress.
         column_scale: ``(K, N)`` 1 / bandwidth of every column of the table read (a window
             value and a parent value of a DOF have that DOF's bandwidth), so a query is
             whitened by scaling the table once, before its windows are gathered.
+        progress_scale: 1 / bandwidth of the phase progress, the last feature (a 0-dim
+            tensor), or ``None`` when the densities do not use the progress.
     """
 
     dofs: torch.Tensor
@@ -52,14 +52,18 @@ class WindowDensity:
     phase_labels: torch.Tensor
     data: list[torch.Tensor]
     half_sq: list[torch.Tensor]
-    inv_sigma: torch.Tensor
     log_norm: torch.Tensor
-    progress: bool
     column_scale: torch.Tensor
+    progress_scale: torch.Tensor | None
 
     @property
     def num_features(self) -> int:
-        return self.inv_sigma.shape[-1]
+        return self.data[0].shape[-1]
+
+    @property
+    def progress(self) -> bool:
+        """Whether the last feature is the phase progress."""
+        return self.progress_scale is not None
 
     @classmethod
     def build(cls, band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.ndarray],
@@ -111,9 +115,9 @@ class WindowDensity:
             data.append(d.to(dtype))
             half.append((0.5 * (d**2).sum(-1)).to(dtype))
         return cls(dofs, parents, W, torch.as_tensor(list(phase_labels)), data, half,
-                   inv.reshape(G, F).to(dtype), log_norm.reshape(G).to(dtype),
-                   progress_bandwidth is not None,
-                   (1.0 / sigma.double().clamp(min=1e-12)).to(dtype))
+                   log_norm.reshape(G).to(dtype),
+                   (1.0 / sigma.double().clamp(min=1e-12)).to(dtype),
+                   None if progress_bandwidth is None else inv[0, 0, -1].to(dtype))
 
     def on_columns(self, columns: torch.Tensor) -> WindowDensity:
         """The same densities reading a table of only ``columns`` ``(C,)`` of the DOF table:
@@ -169,9 +173,9 @@ class WindowDensity:
         W = self.window
         if T < 2 * W + 1:
             return x.sum((1, 2, 3)) * 0.0
-        G, F = self.inv_sigma.shape
+        G, F = self.data[0].shape[0], self.num_features
         S, P = self.parents.shape
-        dt = self.inv_sigma.dtype
+        dt = self.column_scale.dtype
         t_all = torch.arange(T)
         ok = (t_all >= W) & (t_all < T - W)
         use = ok.expand(B, T) if frames is None else frames & ok
@@ -195,7 +199,7 @@ class WindowDensity:
         par = par * (self.parents >= 0).to(dt)
         parts = [own.permute(0, 2, 3, 1), par]  # (Q, K, S, ·)
         if self.progress:
-            pr = progress.reshape(B * T).index_select(0, rows).to(dt) * self.inv_sigma[0, -1]
+            pr = progress.reshape(B * T).index_select(0, rows).to(dt) * self.progress_scale
             parts.append(pr.view(Q, 1, 1, 1).expand(Q, K, S, 1))
         qp = torch.cat(parts, -1).view(Q, G, F).transpose(0, 1)  # (G, Q, F), whitened
         lps = []
@@ -203,7 +207,7 @@ class WindowDensity:
             if q_p.shape[1] == 0:
                 continue
             data, half = self.data[p], self.half_sq[p]
-            step = max(_MIN_ROWS, chunk_elements // (G * data.shape[1]))
+            step = chunk_elements // (G * data.shape[1])  # _padded_chunks keeps ≥ _MIN_ROWS
             lp = _LogSumKernels.apply(q_p, data, half, step)  # (G, Q_p)
             lps.append(lp - (self.log_norm.unsqueeze(1) + math.log(data.shape[1])))
         per_row = torch.cat(lps, dim=1).sum(0)  # (Q,)
@@ -259,8 +263,8 @@ class _LogSumKernels(torch.autograd.Function):
 
 
 def _padded_chunks(q: torch.Tensor, step: int) -> list[torch.Tensor]:
-    """``q`` ``(G, Q, F)`` in chunks of at most ``step`` rows, the last padded with zero rows
-    to at least :data:`_MIN_ROWS` (see there)."""
+    """``q`` ``(G, Q, F)`` in chunks of ``step`` rows (at least :data:`_MIN_ROWS`), the last
+    padded with zero rows to at least :data:`_MIN_ROWS` (see there)."""
     chunks = list(q.split(max(step, _MIN_ROWS), dim=1))
     last = chunks[-1]
     if last.shape[1] < _MIN_ROWS:
