@@ -98,20 +98,22 @@ def _moving_average(x: np.ndarray, n: int) -> np.ndarray:
     return out.reshape(x.shape)
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+def mask_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Runs of true entries of ``mask`` ``(T,)`` as ``(start, end)``, ``end`` exclusive."""
     m = np.concatenate([[False], mask.astype(bool), [False]])
     d = np.diff(m.astype(np.int8))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
+    return [(int(a), int(b)) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1),
+                                             strict=True)]
 
 
 def clean_runs(mask: np.ndarray, min_len: int, min_gap: int) -> np.ndarray:
     """Fill gaps shorter than ``min_gap`` frames, then drop runs shorter than ``min_len``."""
     out = mask.astype(bool).copy()
-    runs = _runs(out)
+    runs = mask_runs(out)
     for (_, e0), (s1, _) in zip(runs[:-1], runs[1:], strict=True):
         if s1 - e0 < min_gap:
             out[e0:s1] = True
-    for s, e in _runs(out):
+    for s, e in mask_runs(out):
         if e - s < min_len:
             out[s:e] = False
     return out
@@ -259,7 +261,7 @@ def detect_contacts(motion, feet: Mapping | None = None,
     labels = merge_short_phases(phase_labels(heel, toe), round(params.min_phase * motion.fps))
     steps = []
     for side, f in fd.items():
-        for s, e in _runs(heel[side] | toe[side]):
+        for s, e in mask_runs(heel[side] | toe[side]):
             centre = 0.5 * (pos[s:e, f.ankle] + pos[s:e, f.toe]).mean(axis=0)
             centre[UP] = min(floors)
             steps.append(Step(side, int(s), int(e), centre))

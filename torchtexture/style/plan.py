@@ -37,6 +37,7 @@ from ..analysis.phases import (
     RIGHT_TOE,
     detect_contacts,
     label_segments,
+    mask_runs,
     phase_labels,
 )
 from ..errors import TorchTextureError
@@ -325,7 +326,7 @@ class FootPlan:
         ffs = []
         for s in SIDES:
             down = np.asarray(heel[s]) | np.asarray(toe[s])
-            for _, a, b in [seg for seg in label_segments(down.astype(np.int64)) if seg[0]]:
+            for a, b in mask_runs(down):
                 h = np.flatnonzero(np.asarray(heel[s])[a:b])
                 heel_off = a + int(h[-1]) + 1 if len(h) else a
                 flat = slice(a, heel_off) if heel_off > a else slice(a, b)
@@ -385,8 +386,7 @@ class FootPlan:
         if heel_height is not None:
             for s in SIDES:
                 h = np.asarray(heel_height[s], dtype=np.float64)
-                for _, a, b in [seg for seg in label_segments(heel[s].astype(np.int64))
-                                if seg[0]]:
+                for a, b in mask_runs(heel[s]):
                     mid = a + (b - a + 1) // 2
                     up = np.flatnonzero(h[mid:b] > h[a:b].min() + heel_lift)
                     if len(up):
@@ -395,15 +395,14 @@ class FootPlan:
         for s in SIDES:
             down = heel[s] | toe[s]
             ext = down.copy()
-            for _, _a, b in [seg for seg in label_segments(down.astype(np.int64)) if seg[0]]:
+            for _a, b in mask_runs(down):
                 ext[b:b + overlap] = True
             toe[s] = ext & ~heel[s]
             if toe_height is not None:
                 h = np.asarray(toe_height[s], dtype=np.float64)
-                for _, a, b in [seg for seg in label_segments(ext.astype(np.int64)) if seg[0]]:
+                for a, b in mask_runs(ext):
                     lowest = h[a:b].min()
-                    for _, c, e in [seg for seg in label_segments(toe[s][a:b].astype(np.int64))
-                                    if seg[0]]:
+                    for c, e in mask_runs(toe[s][a:b]):
                         up = np.flatnonzero(h[a + c:a + e] > lowest + toe_lift)
                         if len(up):
                             toe[s][a + c + int(up[0]):a + e] = False
@@ -411,7 +410,7 @@ class FootPlan:
             # within one contact run, so each run is flat first and then on the toe (runs of
             # what is still down: a foot that pushed off stays lifted)
             down = heel[s] | toe[s]
-            for _, a, b in [seg for seg in label_segments(down.astype(np.int64)) if seg[0]]:
+            for a, b in mask_runs(down):
                 h = np.flatnonzero(heel[s][a:b])
                 if len(h):
                     heel[s][a:a + h[-1] + 1] = True
