@@ -110,3 +110,44 @@ def test_limb_fk_matches_the_skeletons_fk(m):
     pos, rot = limb_kinematics(spec, limbs, torch.as_tensor(table), m.fps, start=start)
     want = m.positions()[:, list(limbs.joints)]
     np.testing.assert_allclose(pos.numpy(), want, atol=1e-6)
+
+
+@PROPS
+@given(m=motions(), seed=st.integers(0, 2**31))
+def test_limb_points_and_their_written_out_gradient_match_autograd(m, seed):
+    """``limb_points`` (FK with its gradient written out as torques) gives the points and the
+    gradients autograd gives through ``limb_kinematics``, on random skeletons, with a root
+    correction and a start pose, whatever the channel orders and position channels."""
+    from torchtexture.motion.limbs import Limbs, limb_kinematics, limb_points
+
+    spec = FeatureSpec.from_motions([m])
+    table, start = spec.encode(m)
+    limbs = Limbs.of(spec, list(range(m.skeleton.num_joints)))
+    rng = np.random.default_rng(seed)
+    L = len(limbs.joints)
+    joints = [0, *rng.integers(0, L, 4).tolist()]
+    local = torch.as_tensor(rng.uniform(-0.3, 0.3, (len(joints), 3)))
+    T = table.shape[0]
+    weights = torch.as_tensor(rng.normal(size=(T, len(joints), 3)))
+    off0 = torch.as_tensor(rng.normal(0, 0.1, (T, 3)))
+    pose = torch.as_tensor([0.7, -1.3, 0.4], dtype=torch.float64)
+
+    def run(fn):
+        x = torch.as_tensor(table).clone().requires_grad_(True)
+        off = off0.clone().requires_grad_(True)
+        pts = fn(x, off)
+        (pts * weights).sum().backward()
+        return pts.detach(), x.grad, off.grad
+
+    def by_autograd(x, off):
+        pos, rot = limb_kinematics(spec, limbs, x, m.fps, root_offset=off, start_pose=pose,
+                                   path_table=x.detach())
+        idx = torch.as_tensor(joints)
+        return pos[..., idx, :] + (rot[..., idx, :, :] @ local[..., None])[..., 0]
+
+    def written(x, off):
+        return limb_points(spec, limbs, x, m.fps, joints, local, root_offset=off,
+                           start_pose=pose, path_table=x.detach())
+
+    for a, b in zip(run(by_autograd), run(written), strict=True):
+        np.testing.assert_allclose(b.numpy(), a.numpy(), rtol=1e-7, atol=1e-9)

@@ -108,12 +108,25 @@ class FeatureSpec:
         out[..., list(self.modelled)] = table
         return out
 
+    def full_columns(self, table: torch.Tensor, columns: Sequence[int]) -> torch.Tensor:
+        """``full(table)[..., columns]`` ``(..., T, C)`` without building every DOF (a column
+        ``-1`` is zero): one gather from the table and the constants it needs."""
+        where = {f: i for i, f in enumerate(self.modelled)}
+        fixed = sorted({c for c in columns if c >= 0 and c not in where})
+        D = table.shape[-1]
+        idx = [where[c] if c in where else D + fixed.index(c) if c >= 0 else D + len(fixed)
+               for c in columns]
+        extra = torch.as_tensor([*(float(self.constants[c]) for c in fixed), 0.0],
+                                dtype=table.dtype)
+        source = torch.cat([table, extra.expand(*table.shape[:-1], len(extra))], dim=-1)
+        return source.index_select(-1, torch.as_tensor(idx, dtype=torch.int64))
+
     def root_path(self, table: torch.Tensor, fps: float, start: RootStart | None = None
                   ) -> tuple[torch.Tensor, torch.Tensor]:
         """Integrated root position ``(..., T, 3)`` (m) and heading ``(..., T)`` (rad) from a
         table ``(..., T, D)`` at ``fps``."""
         start = start or RootStart()
-        full = self.full(table)
+        full = self.full_columns(table, range(4))
         height = full[..., 0]
         v = full[..., 1:3] / fps  # per-frame forward, side displacement
         yaw = torch.deg2rad(full[..., 3] / fps)

@@ -1,10 +1,13 @@
 """Adam over the refinement's variables, with rows (characters) that can be held still.
 
-The update is Kingma & Ba's, step for step as :class:`torch.optim.Adam` computes it (same
-operations, same results, tested); it is written here because the first call of PyTorch's
-optimisers imports its compiler stack (about 1 s per process, as long as a one-character
-refinement), and refinement needs one thing more: a character that has stopped keeps its
-values exactly, while the others go on (:meth:`RowAdam.hold`).
+The update is Kingma & Ba's, step for step as :class:`torch.optim.Adam` computes it with
+``fused=True`` (PyTorch's one-pass kernel, ``torch._fused_adam_``: one read and write of
+every tensor instead of seven; same results, tested). Where that kernel is missing (older
+PyTorch) the step runs as the seven operations of the unfused Adam. It is written here
+because the first call of PyTorch's optimisers imports its compiler stack (about 1 s per
+process, as long as a one-character refinement), and refinement needs one thing more: a
+character that has stopped keeps its values exactly, while the others go on
+(:meth:`RowAdam.hold`).
 """
 
 from __future__ import annotations
@@ -34,6 +37,7 @@ class RowAdam:
         self.exp_avg = [torch.zeros_like(p) for p in self.params]
         self.exp_avg_sq = [torch.zeros_like(p) for p in self.params]
         self.held: torch.Tensor | None = None  # (B,) bool, rows held still
+        self.fused = hasattr(torch, "_fused_adam_")
 
     def zero_grad(self) -> None:
         for p in self.params:
@@ -46,15 +50,47 @@ class RowAdam:
         b1, b2 = self.betas
         step_size = self.lr / (1 - b1 ** self.steps)
         bias2_sqrt = math.sqrt(1 - b2 ** self.steps)
+        if self.fused:
+            try:
+                self._fused_step()
+                return
+            except (RuntimeError, NotImplementedError):  # no CPU kernel in this PyTorch
+                self.fused = False
         held = None if self.held is None else torch.nonzero(self.held).flatten()
-        for p, m, v in zip(self.params, self.exp_avg, self.exp_avg_sq, strict=True):
+        grads = []
+        for p in self.params:
             g = p.grad if p.grad is not None else torch.zeros_like(p)
             if held is not None and len(held):
                 g.index_fill_(0, held, 0.0)  # held rows get no gradient, whatever made one
+            grads.append(g)
+        for p, g, m, v in zip(self.params, grads, self.exp_avg, self.exp_avg_sq, strict=True):
             m.lerp_(g, 1 - b1)
             v.mul_(b2).addcmul_(g, g, value=1 - b2)
             denom = (v.sqrt() / bias2_sqrt).add_(self.eps)
             p.addcdiv_(m, denom, value=-step_size)
+
+    def _fused_step(self) -> None:
+        """One fused update, every character's rows as a tensor of their own in the list:
+        the kernel splits each tensor into vector lanes and a scalar tail, which round
+        differently, so a whole batch as one tensor would give a character other bits than
+        it gets alone; held characters are left out."""
+        B = self.params[0].shape[0]
+        keep = [b for b in range(B) if self.held is None or not bool(self.held[b])]
+        if not keep:
+            return
+        ps, gs, ms, vs = [], [], [], []
+        for p, m, v in zip(self.params, self.exp_avg, self.exp_avg_sq, strict=True):
+            g = p.grad if p.grad is not None else torch.zeros_like(p)
+            for b in keep:
+                ps.append(p.data[b])
+                gs.append(g[b])
+                ms.append(m[b])
+                vs.append(v[b])
+        step = torch.tensor(float(self.steps))
+        b1, b2 = self.betas
+        torch._fused_adam_(ps, gs, ms, vs, [], [step] * len(ps), lr=self.lr, beta1=b1,
+                           beta2=b2, weight_decay=0.0, eps=self.eps, amsgrad=False,
+                           maximize=False)
 
     @torch.no_grad()
     def hold(self, rows: torch.Tensor) -> None:

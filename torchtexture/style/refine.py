@@ -46,7 +46,7 @@ from tqdm.auto import tqdm
 
 from ..analysis.gait import GaitStats
 from ..motion.features import FeatureSpec
-from ..motion.limbs import Limbs, limb_kinematics
+from ..motion.limbs import Limbs, limb_points
 from ..motion.soles import FlatFoot, Sole
 from .adam import RowAdam
 from .plan import SIDES, FootPlan
@@ -202,6 +202,17 @@ class FootGeometry:
             out.append(p)
         return torch.stack(out, dim=-3)
 
+    def points(self) -> tuple[list[int], np.ndarray]:
+        """The points refinement follows, for :func:`limb_points`: the root, then the left
+        and the right sole points — positions in ``limbs.joints`` ``(1 + 2P,)`` and offsets
+        in their joints' frames ``(1 + 2P, 3)``."""
+        where = {j: k for k, j in enumerate(self.limbs.joints)}
+        joints, local = [0], [np.zeros((1, 3))]
+        for s in SIDES:
+            joints += [where[int(j)] for j in self.soles[s].joints]
+            local.append(np.asarray(self.soles[s].local, dtype=np.float64))
+        return joints, np.concatenate(local)
+
 
 @dataclass(frozen=True)
 class Targets:
@@ -326,7 +337,8 @@ class RefineProblem:
         leg_of: ``(D,)`` 0 = left leg, 1 = right leg, -1 = root or upper body.
         root_dofs: ``(D,)`` bool, the root's DOFs.
         band_std: ``(K, D)`` spread of every band of every DOF in the data (variable units).
-        density_lower, density_all: soft-term densities of the lower DOFs / of all DOFs.
+        density_lower, density_all: soft-term densities of the lower DOFs / of every DOF
+            the last pass moves (and any conditioned on one; read from the whole table).
         phase_labels: labels of the densities' phase slots.
         gait: the style's gait statistics (its swing height profile bounds free feet).
     """
@@ -351,9 +363,12 @@ def _slots(phases: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     return lut[phases]
 
 
-def _roughness(x: torch.Tensor) -> torch.Tensor:
-    """Mean squared second difference along time of ``x`` ``(B, T, ...)`` → ``(B,)``."""
-    return _Roughness.apply(x)
+def _roughness(x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
+    """Mean squared second difference along time of ``x`` ``(B, T, ..., D)`` → ``(B,)``;
+    with ``weight`` ``(D,)``, the squares of column ``d`` weigh ``weight[d]`` and are summed
+    over the last dimension instead of averaged (so weights ``1/n`` on a set of ``n``
+    columns give that set's mean)."""
+    return _Roughness.apply(x, weight)
 
 
 class _Roughness(torch.autograd.Function):
@@ -361,27 +376,33 @@ class _Roughness(torch.autograd.Function):
     differences instead of autograd's three zero-filled slices of ``x``."""
 
     @staticmethod
-    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+    def forward(ctx, x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
         if x.shape[1] < 3:
             ctx.short = True
             return x.new_zeros(x.shape[0])
         ctx.short = False
         d = x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]
-        ctx.save_for_backward(d)
         ctx.shape = x.shape
-        return d.pow(2).flatten(1).mean(1)
+        if weight is None:
+            ctx.save_for_backward(d, None)
+            return d.pow(2).flatten(1).mean(1)
+        per = d[0].numel() // d.shape[-1]  # averaged over all but the last dimension
+        w = weight.to(d.dtype) / per
+        ctx.save_for_backward(d, w)
+        return (d.pow(2) * w).flatten(1).sum(1)
 
     @staticmethod
     def backward(ctx, grad: torch.Tensor):
         if ctx.short:
-            return None
-        (d,) = ctx.saved_tensors
-        g = d * (2.0 / d[0].numel() * grad).view(-1, *([1] * (d.dim() - 1)))
+            return None, None
+        d, w = ctx.saved_tensors
+        scale = (2.0 * grad).view(-1, *([1] * (d.dim() - 1)))
+        g = d * (scale / d[0].numel() if w is None else scale * w)
         out = g.new_zeros(ctx.shape)
         out[:, :-2] += g
         out[:, 1:-1] -= 2 * g
         out[:, 2:] += g
-        return out
+        return out, None
 
 
 def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan],
@@ -422,7 +443,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         [torch.Generator().manual_seed(b) for b in range(B)]
     lower, upper = prob.lower, prob.upper
     std = prob.band_std.to(dtype)
-    std_low, std_up = std[:, lower].view(1, 1, K, -1), std[:, upper].view(1, 1, K, -1)
+    std_low, std_all = std[:, lower].view(1, 1, K, -1), std.view(1, 1, K, D)
     # frame-major (B, T, K, ·): a frame's values of every band side by side, as the soft
     # term's windows read them; the main loop's soft term sees only the lower DOFs and the
     # (fixed) DOFs they are conditioned on, so no (B, T, K, D) tensor is made per step
@@ -434,7 +455,12 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     raw_low, raw_extra = raw_f[..., lower], raw_f[..., extra]
     dens_low = prob.density_lower.on_columns(torch.cat([lower, extra]))
     z_low = torch.zeros(B, T, K, len(lower), dtype=dtype, requires_grad=True)
-    z_up = torch.zeros(B, T, K, len(upper), dtype=dtype, requires_grad=True)
+    # the last pass moves every DOF but the path's (its variables are made from z_low then);
+    # its smoothness is the mean over the lower DOFs plus the mean over the upper ones
+    z_all: list[torch.Tensor] = []  # [(B, T, K, D)] once the last pass begins
+    rough_w = torch.zeros(D, dtype=dtype)
+    rough_w[lower] = 1.0 / max(1, len(lower))
+    rough_w[upper] = 1.0 / max(1, len(upper))
     # the root offset at several time scales: per frame, and linear between control points
     # every s frames, so a drift to correct over a second moves a few coarse variables
     # instead of every frame's by one Adam step at a time
@@ -451,6 +477,8 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     fps2 = float(prob.fps) ** 2
     start_pose = None if starts is None else starts.to(dtype)
     floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
+    point_joints, point_local = prob.geom.points()
+    point_local = torch.as_tensor(point_local, dtype=dtype)
     history: list[dict] = []
 
     def rows(t: torch.Tensor | None, sel: torch.Tensor | None) -> torch.Tensor | None:
@@ -459,18 +487,17 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     def assemble(sel: torch.Tensor | None, full: bool
                  ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
         """Of the characters ``sel`` (default all): the band values the soft term reads —
-        all DOFs ``(b, T, K, D)`` if ``full``, else the lower DOFs and the DOFs they are
-        conditioned on —, the DOF table ``(b, T, D)``, the root offset ``(b, T, 3)`` and the
-        lower correction ``(b, T, K, S_l)``."""
+        all DOFs ``(b, T, K, D)`` if ``full`` (the last pass), else the lower DOFs and the
+        DOFs they are conditioned on —, the DOF table ``(b, T, D)``, the root offset
+        ``(b, T, 3)`` and the correction (``(b, T, K, D)`` or the lower ``(b, T, K, S_l)``)."""
+        if full:
+            z = rows(z_all[0], sel)
+            x = torch.addcmul(rows(raw_f, sel), z, std_all)
+            return x, x.sum(2), offset(sel) * OFF_UNIT, z
         zl = rows(z_low, sel)
         c_low = zl * std_low
-        if full:
-            c_up = rows(z_up, sel) * std_up
-            x = rows(raw_f, sel).index_add(-1, lower, c_low).index_add(-1, upper, c_up)
-            table = x.sum(2)
-        else:
-            x = torch.cat([rows(raw_low, sel) + c_low, rows(raw_extra, sel)], dim=-1)
-            table = rows(raw_table, sel).index_add(-1, lower, c_low.sum(2))
+        x = torch.cat([rows(raw_low, sel) + c_low, rows(raw_extra, sel)], dim=-1)
+        table = rows(raw_table, sel).index_add(-1, lower, c_low.sum(2))
         return x, table, offset(sel) * OFF_UNIT, zl
 
     def offset(sel: torch.Tensor | None) -> torch.Tensor:
@@ -498,15 +525,17 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         soft term without a ``density``; ``full``: all DOFs move (else the lower ones)."""
         x, table, o, zl = assemble(sel, full)
         n = x.shape[0]
-        pos, rot = limb_kinematics(prob.spec, prob.geom.limbs, table, prob.fps, root_offset=o,
-                                   start_pose=rows(start_pose, sel), path_table=table.detach())
-        pts = prob.geom.sole_points(pos, rot)  # (b, T, 2, P, 3)
+        world = limb_points(prob.spec, prob.geom.limbs, table, prob.fps, point_joints,
+                            point_local, root_offset=o, start_pose=rows(start_pose, sel),
+                            path_table=table.detach())  # (b, T, 1 + 2P, 3)
+        root_xz = world[..., 0, 0::2]
+        pts = world[..., 1:, :].unflatten(-2, (2, -1))  # (b, T, 2, P, 3)
         err = (pts - rows(tg.target, sel)).pow(2).sum(-1)  # (b, T, 2, P)
         pin_b = rows(tg.pin, sel)
         pin = pin_b.to(dtype)
         n_pin = pin.sum((1, 2, 3)).clamp(min=1.0)
         plant = (err * pin).sum((1, 2, 3)) / n_pin / 0.01**2
-        gap = (pts - rows(tg.tether, sel))[..., [0, 2]].norm(dim=-1)  # (b, T, 2, P)
+        gap = (pts - rows(tg.tether, sel))[..., 0::2].norm(dim=-1)  # (b, T, 2, P)
         over = (torch.relu(gap - rows(tg.tether_radius, sel).unsqueeze(-1))
                 * rows(tg.tether_mask, sel))
         plant = plant + over.pow(2).sum((1, 2, 3)) / n_pin / 0.01**2
@@ -517,10 +546,8 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         floor = p.floor * floor_v.pow(2).mean((1, 2, 3)) / 0.01**2
         soft = (fl * 0.0 if density is None else
                 -density.log_prob_frames(x, rows(slot, sel), rows(prog, sel), rows(use, sel)))
-        smooth = _roughness(zl) + _roughness(o / OFF_UNIT) * (OFF_UNIT / 0.01) ** 2
-        if full:
-            smooth = smooth + _roughness(rows(z_up, sel))
-        root_xz = pos[..., 0, :][..., [0, 2]]
+        smooth = (_roughness(zl, rough_w if full else None)
+                  + _roughness(o / OFF_UNIT) * (OFF_UNIT / 0.01) ** 2)
         # the correction may not make the pelvis jump to reach a foot: the root's acceleration
         # stays under root_accel, or under the sampled path's own where that is higher (the
         # style's own peaks are kept; the path is detached, only the correction answers)
@@ -587,18 +614,24 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
                 opt.hold(torch.as_tensor(done))  # a stopped character keeps its values
 
     # ----------------------------------------------------------------- last pass
-    legs = prob.leg_of.clone()
+    legs = prob.leg_of
     planted = tg.planted  # (B, T, 2)
-    low_leg = legs[lower]
-    free_low = torch.ones(B, T, len(lower), dtype=dtype)
+    # which DOF may move at which frame: the upper ones always, a leg's while its foot is
+    # not down, the root's and the path's never
+    free = torch.zeros(B, T, D, dtype=dtype)
+    free[:, :, upper] = 1.0
     for i_leg in (0, 1):
-        cols = (low_leg == i_leg)
-        free_low[:, :, cols] = (~planted[:, :, i_leg]).to(dtype).unsqueeze(-1)
-    free_low[:, :, prob.root_dofs[lower]] = 0.0
-    free_low = free_low.unsqueeze(2)  # (B, T, 1, S_l)
+        cols = lower[legs[lower] == i_leg]
+        free[:, :, cols] = (~planted[:, :, i_leg]).to(dtype).unsqueeze(-1)
+    others = lower[(legs[lower] < 0) & ~prob.root_dofs[lower]]
+    free[:, :, others] = 1.0
+    free = free.unsqueeze(2)  # (B, T, 1, D)
+    with torch.no_grad():
+        start_all = torch.zeros(B, T, K, D, dtype=dtype).index_copy_(-1, lower, z_low)
+    z_all.append(start_all.requires_grad_(True))
     w_hard = p.hard[1]
     if p.final_iterations > 0:
-        opt2 = RowAdam([z_low, z_up], lr=p.lr * 0.5, betas=p.betas, eps=p.eps)
+        opt2 = RowAdam(z_all, lr=p.lr * 0.5, betas=p.betas, eps=p.eps)
         for i in range(p.final_iterations):
             tm = terms(prob.density_all, frames_subset())
             per_char = (p.soft * tm["soft"] + w_hard * (tm["floor"] + tm["plant"] + tm["accel"]) +
@@ -606,7 +639,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
             opt2.zero_grad()
             per_char.sum().backward()
             with torch.no_grad():
-                z_low.grad *= free_low
+                z_all[0].grad *= free
             opt2.step()
             record("final", i, tm, w_hard)
             bar.update(1)

@@ -123,7 +123,16 @@ def refine_problem(model, window: int = 4) -> RefineProblem:
     common = dict(window=window, sigma=model.sigma_, phase_labels=labels,
                   progress_bandwidth=model.progress_bandwidth,
                   typical_durations=model.phase_model_.typical_durations)
-    dens_all = WindowDensity.build(model.band_takes_, model.labels_, torch.arange(D), parents,
+    # the last pass scores the DOFs it moves (and any conditioned on one): the root's and
+    # the path's are frozen there, so their densities would only add a constant
+    moving = np.zeros(D, bool)
+    moving[lower.numpy()] = True
+    moving[upper.numpy()] = True
+    moving[joints == 0] = False
+    par = parents.numpy()
+    scored = [d for d in range(D) if moving[d] or any(moving[q] for q in par[d] if q >= 0)]
+    scored_t = torch.as_tensor(scored, dtype=torch.int64)
+    dens_all = WindowDensity.build(model.band_takes_, model.labels_, scored_t, parents[scored_t],
                                    **common)
     dens_low = WindowDensity.build(model.band_takes_, model.labels_, lower, parents[lower],
                                    **common)

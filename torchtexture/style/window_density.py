@@ -163,9 +163,9 @@ class WindowDensity:
                         chunk_elements: int = 2**20) -> torch.Tensor:
         """:meth:`log_prob` of frame-major band values ``x`` ``(B, T, K, C)`` → ``(B,)``.
 
-        Every scored frame's window is gathered in one indexing of ``x`` (so its backward
-        is one scatter, whatever the number of phases), and the kernel sums of a phase run
-        over all its frames at once. A character's result does not depend on the others in
+        The scored frames are taken phase by phase, in cache-sized chunks whose windows are
+        gathered from ``x``, scored and given their gradient in one pass
+        (:class:`_WindowKernelSums`). A character's result does not depend on the others in
         the batch: every row of a kernel sum is computed as it would be alone (each product
         has at least :data:`_MIN_ROWS` rows, so the BLAS path is the same for any batch).
         """
@@ -173,8 +173,7 @@ class WindowDensity:
         W = self.window
         if T < 2 * W + 1:
             return x.sum((1, 2, 3)) * 0.0
-        G, F = self.data[0].shape[0], self.num_features
-        S, P = self.parents.shape
+        G = self.data[0].shape[0]
         dt = self.column_scale.dtype
         t_all = torch.arange(T)
         ok = (t_all >= W) & (t_all < T - W)
@@ -187,34 +186,111 @@ class WindowDensity:
         Q = len(rows)
         if Q == 0:
             return x.sum((1, 2, 3)) * 0.0
-        counts = torch.bincount(flat_slot[rows], minlength=len(self.data)).tolist()
-        offs = torch.arange(-W, W + 1)
-        xs = (x.to(dt) * self.column_scale.view(1, 1, K, C)).reshape(B * T, K, C)  # whitened
-        win = xs.index_select(0, (rows.unsqueeze(1) + offs).reshape(-1))
-        win = win.view(Q, 2 * W + 1, K, C)
-        d0 = int(self.dofs[0])
-        own = win.narrow(-1, d0, S) if torch.equal(self.dofs, torch.arange(d0, d0 + S)) \
-            else win.index_select(-1, self.dofs)
-        par = win[:, W].index_select(-1, self.parents.clamp(min=0).flatten()).view(Q, K, S, P)
-        par = par * (self.parents >= 0).to(dt)
-        parts = [own.permute(0, 2, 3, 1), par]  # (Q, K, S, ·)
+        counts = torch.bincount(flat_slot[rows], minlength=len(self.data))
+        xs = x.to(dt).reshape(B * T, K, C)
+        pr = None
         if self.progress:
             pr = progress.reshape(B * T).index_select(0, rows).to(dt) * self.progress_scale
-            parts.append(pr.view(Q, 1, 1, 1).expand(Q, K, S, 1))
-        qp = torch.cat(parts, -1).view(Q, G, F).transpose(0, 1)  # (G, Q, F), whitened
-        lps = []
-        for p, q_p in enumerate(qp.split(counts, dim=1)):
-            if q_p.shape[1] == 0:
-                continue
-            data, half = self.data[p], self.half_sq[p]
-            step = chunk_elements // (G * data.shape[1])  # _padded_chunks keeps ≥ _MIN_ROWS
-            lp = _LogSumKernels.apply(q_p, data, half, step)  # (G, Q_p)
-            lps.append(lp - (self.log_norm.unsqueeze(1) + math.log(data.shape[1])))
-        per_row = torch.cat(lps, dim=1).sum(0)  # (Q,)
+        sums = _WindowKernelSums.apply(xs, self, rows, counts.tolist(), pr, T, chunk_elements)
+        # each scored row's normalisers: Σ_g log_norm_g + G log M_p for its phase p
         owner = torch.div(rows, T, rounding_mode="floor")
-        total = torch.zeros(B, dtype=dt).index_add(0, owner, per_row)
-        count = torch.bincount(owner, minlength=B).to(dt) * G
-        return total / count.clamp(min=1.0)
+        per_phase = self.log_norm.sum() + G * torch.log(torch.as_tensor(
+            [float(d.shape[1]) for d in self.data], dtype=dt))
+        n_bp = torch.bincount(owner * len(self.data) + flat_slot[rows],
+                              minlength=B * len(self.data)).view(B, -1).to(dt)
+        count = n_bp.sum(1) * G
+        return (sums - n_bp @ per_phase) / count.clamp(min=1.0)
+
+
+class _WindowKernelSums(torch.autograd.Function):
+    """Per character ``(B,)``: the sum over its scored rows and the ``G`` densities of
+    ``log Σ_i exp(−½‖q − y_i‖²)``, the whitened queries ``q`` gathered from the table ``xs``
+    ``(B·T, K, C)`` (each row's window of own values, its parents, its progress; whitened by
+    ``column_scale`` as they are gathered).
+
+    The queries are built chunk by chunk straight from the table, so no ``(G, Q, F)`` tensor
+    of all queries exists: a chunk's windows, its kernel weights and its gradient stay in
+    the CPU's cache. The weights give the value and the analytic gradient ``Σ_i p_i y_i − q``
+    at once, and the gradient goes back onto the table's rows in the same pass; only that
+    ``(B·T, K, C)`` gradient is kept. A row's windows lie within its own character, so the
+    backward pass scales each character's rows by its incoming gradient."""
+
+    @staticmethod
+    def forward(ctx, xs: torch.Tensor, dens: WindowDensity, rows: torch.Tensor,
+                counts: list[int], progress: torch.Tensor | None, T: int,
+                chunk_elements: int) -> torch.Tensor:
+        BT, K, C = xs.shape
+        B = BT // T
+        W = dens.window
+        S, P = dens.parents.shape
+        G, F = K * S, dens.num_features
+        n_win = 2 * W + 1
+        want = ctx.needs_input_grad[0]
+        gx = torch.zeros_like(xs) if want else None
+        out = xs.new_zeros(B)
+        offs = torch.arange(-W, W + 1)
+        d0 = int(dens.dofs[0])
+        own_slice = torch.equal(dens.dofs, torch.arange(d0, d0 + S))
+        par_cols = dens.parents.clamp(min=0).flatten()
+        par_mask = (dens.parents >= 0).to(xs.dtype)  # (S, P)
+        scale = dens.column_scale.to(xs.dtype)  # (K, C)
+        start = 0
+        for p, cnt in enumerate(counts):
+            if cnt == 0:
+                continue
+            r_p = rows[start:start + cnt]
+            data, half = dens.data[p], dens.half_sq[p]
+            # q·y − ½‖y‖² as one product: q gets a column of −1, the data their ½‖y‖²
+            data_aug = torch.cat([data, half.unsqueeze(-1)], dim=-1).transpose(1, 2)
+            step = max(chunk_elements // (G * data.shape[1]), _MIN_ROWS)
+            for c0 in range(0, cnt, step):
+                rc = r_p[c0:c0 + step]
+                n = len(rc)
+                at = (rc.unsqueeze(1) + offs).reshape(-1)
+                win = xs.index_select(0, at).view(n, n_win, K, C) * scale
+                own = win.narrow(-1, d0, S) if own_slice else win.index_select(-1, dens.dofs)
+                par = win[:, W].index_select(-1, par_cols).view(n, K, S, P) * par_mask
+                # at least _MIN_ROWS rows (zero rows as padding): the same BLAS path for any
+                # batch, so a character alone gets what it gets among others
+                qa = xs.new_zeros(K, S, max(n, _MIN_ROWS), F + 1)
+                qa[:, :, :n, :n_win] = own.permute(2, 3, 0, 1)
+                qa[:, :, :n, n_win:n_win + P] = par.permute(1, 2, 0, 3)
+                if progress is not None:
+                    qa[:, :, :n, F - 1] = progress[start + c0:start + c0 + n]
+                qa[..., F] = -1.0
+                qa = qa.view(G, -1, F + 1)
+                qc = qa[..., :F]
+                w = torch.bmm(qa, data_aug)  # (G, n, M)
+                top = w.amax(dim=-1)
+                # weights below e^-80 of the largest are raised to e^-80: exp stays off the
+                # CPU's very slow denormal path; a sum changes by less than M·e^-80
+                w.sub_(top.unsqueeze(-1)).clamp_(min=-80.0).exp_()
+                total = w.sum(-1)
+                value = top + torch.log(total) - 0.5 * (qc * qc).sum(-1)  # (G, n)
+                out.index_add_(0, torch.div(rc, T, rounding_mode="floor"), value[:, :n].sum(0))
+                if want:
+                    gq = (torch.bmm(w, data) / total.unsqueeze(-1) - qc)[:, :n]
+                    gq = gq.reshape(K, S, n, F)
+                    g_win = xs.new_zeros(n, n_win, K, C)
+                    g_own = gq[..., :n_win].permute(2, 3, 0, 1)  # (n, 2W+1, K, S)
+                    if own_slice:
+                        g_win.narrow(-1, d0, S).copy_(g_own)
+                    else:
+                        g_win[..., dens.dofs] = g_own
+                    g_par = (gq[..., n_win:n_win + P] * par_mask.unsqueeze(1)).permute(2, 0, 1, 3)
+                    g_win[:, W].index_add_(-1, par_cols, g_par.reshape(n, K, S * P))
+                    gx.index_add_(0, at, (g_win * scale).view(n * n_win, K, C))
+            start += cnt
+        ctx.save_for_backward(gx if want else xs.new_zeros(0))
+        ctx.T = T
+        return out
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor):
+        (gx,) = ctx.saved_tensors
+        BT, K, C = gx.shape
+        g = (gx.view(-1, ctx.T, K, C) * grad.view(-1, 1, 1, 1)).view(BT, K, C)
+        return g, None, None, None, None, None, None
 
 
 #: every kernel-sum product has at least this many query rows: below that, the CPU's matrix
