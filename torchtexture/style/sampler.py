@@ -316,6 +316,9 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
             c = torch.cat([pv, parv, *extra], dim=-1).reshape(B, G, -1).transpose(0, 1)
             c_w = torch.bmm(c, lt.whiten_t[n_av])  # (G, B, F) whitened
             mean_c = (c * lt.beta[n_av].unsqueeze(1)).sum(-1)  # (G, B)
+            # every phase group's values first, then the level's DOFs written once (no group
+            # reads them: they condition only later levels)
+            new = cur.new_empty(B, K, S)
             for p, bsel in groups:
                 if t == 0:
                     data, bias, offset = lt.start_data_w[p], lt.start_bias[p], lt.start_offset[p]
@@ -331,8 +334,8 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
                     centre = torch.gather(offset, 1, idx) + mean_c[:, bsel]
                     noise = own[1][li][bsel, t].T
                 val = (centre + noise * lt.sd[n_av][:, None]).T.reshape(-1, K, S)
-                cur[bsel.unsqueeze(-1).unsqueeze(-1), torch.arange(K).view(1, K, 1),
-                    dofs.view(1, 1, S)] = val
+                new.index_copy_(0, bsel, val)
+            cur.index_copy_(-1, dofs, new)
     return hist.permute(1, 2, 0, 3).contiguous()
 
 
