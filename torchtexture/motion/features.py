@@ -110,16 +110,17 @@ class FeatureSpec:
 
     def full_columns(self, table: torch.Tensor, columns: Sequence[int]) -> torch.Tensor:
         """``full(table)[..., columns]`` ``(..., T, C)`` without building every DOF (a column
-        ``-1`` is zero): one gather from the table and the constants it needs."""
+        ``-1`` is zero): one gather from the table, the constant columns filled in."""
         where = {f: i for i, f in enumerate(self.modelled)}
-        fixed = sorted({c for c in columns if c >= 0 and c not in where})
-        D = table.shape[-1]
-        idx = [where[c] if c in where else D + fixed.index(c) if c >= 0 else D + len(fixed)
-               for c in columns]
-        extra = torch.as_tensor([*(float(self.constants[c]) for c in fixed), 0.0],
-                                dtype=table.dtype)
-        source = torch.cat([table, extra.expand(*table.shape[:-1], len(extra))], dim=-1)
-        return source.index_select(-1, torch.as_tensor(idx, dtype=torch.int64))
+        idx = [where.get(c, 0) for c in columns]
+        out = table.index_select(-1, torch.as_tensor(idx, dtype=torch.int64))
+        fixed: dict[float, list[int]] = {}
+        for k, c in enumerate(columns):
+            if c not in where:
+                fixed.setdefault(0.0 if c < 0 else float(self.constants[c]), []).append(k)
+        for value, ks in fixed.items():
+            out = out.index_fill(-1, torch.as_tensor(ks, dtype=torch.int64), value)
+        return out
 
     def root_path(self, table: torch.Tensor, fps: float, start: RootStart | None = None
                   ) -> tuple[torch.Tensor, torch.Tensor]:

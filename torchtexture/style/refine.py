@@ -535,7 +535,7 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         pin = pin_b.to(dtype)
         n_pin = pin.sum((1, 2, 3)).clamp(min=1.0)
         plant = (err * pin).sum((1, 2, 3)) / n_pin / 0.01**2
-        gap = (pts - rows(tg.tether, sel))[..., 0::2].norm(dim=-1)  # (b, T, 2, P)
+        gap = (pts - rows(tg.tether, sel))[..., 0::2].contiguous().norm(dim=-1)  # (b,T,2,P)
         over = (torch.relu(gap - rows(tg.tether_radius, sel).unsqueeze(-1))
                 * rows(tg.tether_mask, sel))
         plant = plant + over.pow(2).sum((1, 2, 3)) / n_pin / 0.01**2
