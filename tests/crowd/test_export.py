@@ -1,5 +1,6 @@
 """The crowd export end to end on a small crowd: files, round trips, validator, manifest
-figures against the physical check of the written files, seeds, failure, one walker alone."""
+figures against the physical check of the written files, seeds, failure, one walker alone,
+walkers kept apart (files rewritten), the preview of cut-down takes."""
 
 from __future__ import annotations
 
@@ -12,8 +13,9 @@ import pytest
 
 from torchtexture import read_bvh
 from torchtexture.cli import main
-from torchtexture.crowd.export import export
+from torchtexture.crowd.export import _PREVIEW_FPS, _PreviewFrames, export
 from torchtexture.crowd.gltf import read_gltf_summary
+from torchtexture.crowd.preview import render_preview
 from torchtexture.physics import build_humanoid, check
 from torchtexture.style.plan import FootPlan
 
@@ -22,10 +24,12 @@ SMALL = dict(n=N, seconds=SECONDS, iterations=ITER, gif_seconds=1.0, progress=Fa
 
 
 def _export(sources, out: Path, **kw):
+    """The manifest and the final walkers (with their takes, as the hook hands them over)."""
     walkers = []
     opts = SMALL | kw
-    manifest = export(sources, out, hook=lambda stage, x: walkers.extend(x)
-                      if stage == "walkers" else None, **opts)
+    manifest = export(sources, out, hook=lambda stage, x: walkers.append(x)
+                      if stage == "walker" else None, **opts)
+    assert [w.index for w in walkers] == list(range(opts["n"]))
     return manifest, walkers
 
 
@@ -49,6 +53,9 @@ def test_files_present(crowd) -> None:
                                                                  for n in names]
     for f in ("crowd.glb", "manifest.json", "style.pt", "preview.png", "preview.gif"):
         assert (out / f).stat().st_size > 0, f
+    assert sorted(p.name for p in out.iterdir()) == sorted(  # nothing else (no spill left)
+        ["walkers", "plans", "crowd.glb", "manifest.json", "style.pt", "preview.png",
+         "preview.gif"])
     assert [p.name for p in out.parent.iterdir()] == ["crowd"]  # no temporary folder left
     on_disk = json.loads((out / "manifest.json").read_text())
     assert on_disk == json.loads(json.dumps(manifest))
@@ -138,6 +145,69 @@ def test_interrupted_export_leaves_nothing(crowd, tmp_path) -> None:
                progress=False, preview=False, hook=boom, force=True)
     assert [p.name for p in tmp_path.iterdir()] == ["c"]
     assert [p.name for p in (tmp_path / "c").iterdir()] == ["keep.txt"]
+
+
+@pytest.fixture(scope="module", params=["straight", "timeline"])
+def crowded(request, tmp_path_factory, crowd):
+    """Three walkers 0.5 m apart in batches of two: keep_apart re-places some (re-synthesised
+    on straight plans, moved rigidly on timelines) after their files were first written."""
+    out, _, _ = crowd
+    dest = tmp_path_factory.mktemp("crowded") / "crowd"
+    walkers, written = [], []
+
+    def hook(stage, x):
+        (walkers if stage == "walker" else written).append(x)
+
+    manifest = export(out / "style.pt", dest, hook=hook, **SMALL | dict(
+        spacing=0.5, batch=2, plan=request.param, preview=False))
+    return dest, manifest, walkers, [Path(p).name for p in written]
+
+
+def test_kept_apart_walkers_replaced_files_and_figures(crowded) -> None:
+    out, manifest, walkers, written = crowded
+    moved = sorted(r["index"] for r in manifest["replaced"])
+    assert moved, "the test needs a crowd that keep_apart re-places"
+    for k in range(N):  # written once, and again for every re-placement
+        again = sum(r["index"] == k for r in manifest["replaced"])
+        assert written.count(f"walker_{k:03d}.bvh") == 1 + again
+    hum = None
+    for w, e in zip(walkers, manifest["characters"], strict=True):
+        m = read_bvh(out / e["bvh"])  # the final take, not the first one written
+        np.testing.assert_allclose(m.positions(), w.motion.positions(), atol=1e-4)
+        assert (out / e["plan_file"]).read_text() == w.plan.to_json()
+        assert e["placement"] == w.placement.to_dict()
+        hum = hum or build_humanoid(m.skeleton)
+        got = check(m, plan=FootPlan.from_json(out / e["plan_file"]).check_steps(),
+                    humanoid=hum)
+        for key, want in e["check"].items():
+            tol = 0.01 if key == "skate_ratio" else 0.05
+            assert got[key] == pytest.approx(want, abs=tol), (e["name"], key)
+    assert all(r["dx_m"] > 0 for r in manifest["replaced"])  # to a free lane on +X
+    roots = np.stack([read_bvh(out / e["bvh"]).root_positions()[:, [0, 2]]
+                      for e in manifest["characters"]])
+    d = np.linalg.norm(roots[:, None] - roots[None], axis=-1).min(axis=-1)
+    d[np.eye(N, dtype=bool)] = np.inf
+    assert d.min() >= 0.5 - 1e-3
+    assert d.min() == pytest.approx(manifest["min_root_distance_m"], abs=1e-3)
+    assert sorted(p.name for p in out.iterdir()) == [
+        "crowd.glb", "manifest.json", "plans", "style.pt", "walkers"]
+
+
+def test_preview_of_cut_takes_is_the_preview_of_the_takes(crowd, tmp_path) -> None:
+    """The export hands render_preview each walker cut down to the frames it draws
+    (_PreviewFrames): the same PNG and GIF, byte for byte, as from the whole takes. Fails
+    when preview.py picks other instants or frames than _PreviewFrames assumes."""
+    _, _, walkers = crowd
+    takes = [w.motion for w in walkers] + [walkers[0].motion.slice(0, 47)]  # odd, shortest
+    seconds, fps = 1.0, _PREVIEW_FPS
+    frames = _PreviewFrames([m.duration for m in takes], seconds, fps)
+    cut = [frames.take(m) for m in takes]
+    assert all(c.num_frames < m.num_frames for c, m in zip(cut, takes, strict=True))
+    assert [c.duration for c in cut] == [m.duration for m in takes]
+    render_preview(takes, tmp_path / "a.png", tmp_path / "a.gif", seconds=seconds, fps=fps)
+    render_preview(cut, tmp_path / "b.png", tmp_path / "b.gif", seconds=seconds, fps=fps)
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
+    assert (tmp_path / "a.gif").read_bytes() == (tmp_path / "b.gif").read_bytes()
 
 
 def test_walker_regenerated_alone(crowd, tmp_path, monkeypatch) -> None:

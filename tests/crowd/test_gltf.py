@@ -10,7 +10,7 @@ import pygltflib
 import pytest
 
 from torchtexture import Motion, Skeleton, read_bvh
-from torchtexture.crowd.gltf import read_gltf_summary, write_gltf
+from torchtexture.crowd.gltf import SceneWriter, read_gltf_summary, write_gltf
 
 
 @pytest.fixture(scope="module")
@@ -197,6 +197,27 @@ def test_bad_input(tmp_path: Path, take: Motion) -> None:
     with pytest.raises(ValueError, match="floor_size"):
         write_gltf([take], tmp_path / "x.glb", floor_size=0)
     assert not list(tmp_path.iterdir())
+
+
+def test_scene_writer_streams_what_pygltflib_writes(tmp_path: Path, take: Motion) -> None:
+    """One character at a time through a spill file: the bytes of write_gltf, which are the
+    bytes pygltflib's own GLB writer gives for the document; a refused character changes
+    nothing; the spill leaves no file."""
+    motions = [take, shifted(take, 1.5, 0.5), odd_skeleton_motion().resample(take.fps)]
+    whole = write_gltf(motions, tmp_path / "a.glb", names=["a", "b", "c"]).read_bytes()
+    spill = tmp_path / "spill"
+    spill.mkdir()
+    with SceneWriter(spill_dir=spill) as scene:
+        for m, name in zip(motions, "abc", strict=True):
+            scene.add(m, name)
+            with pytest.raises(ValueError, match="unique"):
+                scene.add(take, name)
+        with pytest.raises(ValueError, match="frame rate"):
+            scene.add(take.resample(take.fps / 2), "d")
+        scene.save(tmp_path / "b.glb")
+    assert (tmp_path / "b.glb").read_bytes() == whole
+    assert b"".join(pygltflib.GLTF2.load_from_bytes(whole).save_to_bytes()) == whole
+    assert not list(spill.iterdir())
 
 
 def test_khronos_validator(tmp_path: Path, take: Motion, gltf_validator) -> None:

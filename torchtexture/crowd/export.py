@@ -1,21 +1,45 @@
 """``export``: a crowd of distinct walkers in one scene, from takes or a style model.
 
-Fit (or load) the style, give every character a placement and a plan, synthesise and refine
-in batches of characters, keep them apart, check every one in MuJoCo, and write one folder:
-``walkers/walker_###.bvh`` (root placed in the scene, the source's skeleton and channel order),
-``plans/walker_###.plan.json``, ``style.pt``, ``crowd.glb``, ``preview.png`` + ``.gif`` and
-``manifest.json``. The folder is built under a temporary name beside the target and renamed
-at the end: a failed or interrupted export leaves nothing.
+The output folder is built under a temporary name beside the target and renamed at the end, so
+a failed or interrupted export leaves nothing. It holds ``walkers/walker_###.bvh`` (root placed
+in the scene, the source's skeleton and channel order), ``plans/walker_###.plan.json``,
+``style.pt``, ``crowd.glb``, ``preview.png`` + ``.gif`` and ``manifest.json``. The stages:
+
+1. **fit** the style (or load it); give every character a placement and a plan.
+2. **batches** of ``batch`` characters: synthesised and refined together, then each one
+   checked in MuJoCo, its BVH and plan written, its take spilled (the exact channels, ``.npy``
+   in a hidden folder of the temporary one) and dropped. What is kept of a walker is a
+   :class:`WalkerRecord`: index, plan, placement, refinement, check figures and root track
+   (some 30 kB), no take. So memory stays flat in ``n`` once batching starts: a batch's
+   synthesis is the peak, and the freed heap it leaves is handed back to the system before
+   the stages below (:func:`_give_back_free_memory`), whose memory grows with ``n`` by about
+   0.2 MB a walker (the scene's JSON part; the preview's frames and drawing).
+3. **keep apart**: every pair's root-to-root distance over time from the records' tracks; a
+   character too close to another is re-placed in a free lane and re-synthesised there (a
+   ``timeline`` take, re-read from its spill, moved rigidly), then checked, written and spilled
+   again in place of the first.
+4. **scene**: the takes re-read from the spill one at a time, in order, each added to the glTF
+   scene (:class:`~torchtexture.crowd.gltf.SceneWriter`: its animation data goes to a spill
+   of its own, streamed into ``crowd.glb``; the JSON part, some 10 kB a walker, is built in
+   memory by pygltflib).
+5. **preview**: the takes re-read once more, each cut down to the few frames the preview
+   draws of it (:class:`_PreviewFrames`), and the preview drawn from those.
+6. the spill removed, ``manifest.json`` written, the folder renamed into place.
+
+The files are those of holding every walker in memory to the end, byte for byte.
 """
 
 from __future__ import annotations
 
+import ctypes
 import json
 import math
 import os
 import shutil
 import tempfile
-from collections.abc import Callable, Sequence
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -24,25 +48,29 @@ import numpy as np
 from ..motion.bvh import read_bvh, write_bvh
 from ..motion.motion import Motion
 from ..physics.checks import check
-from ..physics.humanoid import build_humanoid
+from ..physics.humanoid import Humanoid, build_humanoid
 from ..style.model import StyleModel
 from ..style.plan import FootPlan
 from ..style.refine import RefineParams
 from ..style.synthesis import data_motions
-from .gltf import write_gltf
+from .gltf import SceneWriter
 from .layout import MIN_DISTANCE, CrowdError, Placement, check_layout, place
 from .plans import PLAN_KINDS, character_plans, check_plan_kind, plan_pitch, ring_radius
 from .preview import render_preview
-from .spacing import free_lane_shift, offenders, pair_min_distances, root_tracks
+from .spacing import free_lane_shift, offenders, padded_tracks, pair_min_distances
 from .summary import FIGURES, crowd_stats, summary_table, versions
 from .transform import moved
 
 Source = str | os.PathLike | Motion | StyleModel
+Hook = Callable[[str, object], None]
+
+_PREVIEW_FPS = 10.0  # frame rate of preview.gif
 
 
 @dataclass
 class Walker:
-    """One finished character: its take (placed), plan, placement and refinement report."""
+    """One finished character: its take (placed), plan, placement and refinement report.
+    Held only while it is checked and written (or handed to ``hook``)."""
 
     index: int
     motion: Motion
@@ -50,6 +78,32 @@ class Walker:
     placement: Placement
     transform: tuple[float, float, float]  # rigid move after synthesis (timeline, re-placed)
     refinement: dict
+
+
+@dataclass
+class WalkerRecord:
+    """What the export keeps of a walker once it is checked and written: no take.
+
+    Attributes:
+        index, plan, placement, transform, refinement: the :class:`Walker`'s.
+        name: ``walker_###``, the stem of its files (and of its spilled take).
+        figures: its physical-check figures (the manifest's ``check``).
+        track: ``(T, 2)`` root ``x``, ``z`` over time (for :func:`keep_apart`).
+        duration: its length in seconds (the preview's still is at half the shortest).
+        template: the take's first frame: skeleton, frame rate, scale and name, to rebuild
+            the take from its spilled channels.
+    """
+
+    index: int
+    name: str
+    plan: FootPlan | None
+    placement: Placement
+    transform: tuple[float, float, float]
+    refinement: dict
+    figures: dict
+    track: np.ndarray
+    duration: float
+    template: Motion
 
 
 # ----------------------------------------------------------------------------- checks
@@ -121,8 +175,12 @@ def export(source: Source | Sequence[Source], out: str | os.PathLike, n: int = 5
            progress: bool = True, iterations: int | None = None, radius: float = 3.0,
            area: float | None = None, preview: bool = True, gif_seconds: float = 3.0,
            plan_options: dict | None = None, timings: dict | None = None,
-           hook: Callable[[str, object], None] | None = None) -> dict:
+           hook: Hook | None = None) -> dict:
     """Export a crowd of ``n`` walkers of ``seconds`` each to the folder ``out``.
+
+    Memory is bounded by the batch, not by ``n``: a walker is checked and written as soon as
+    its batch is synthesised, then only a :class:`WalkerRecord` of it is kept; the scene and
+    the preview read the takes back one at a time (see the module docstring for the stages).
 
     Args:
         source: BVH takes (paths or Motions, one skeleton) fitted on the fly, or a style model
@@ -135,108 +193,116 @@ def export(source: Source | Sequence[Source], out: str | os.PathLike, n: int = 5
         iterations: most refinement steps (``torchtexture sample --iterations``).
         plan_options: ``step_length``, ``step_width``, ``cadence`` of the plans (default: the
             style's own, drawn per step).
-        timings: filled with seconds per stage when given.
-        hook: called as ``hook("walkers", list[Walker])`` once the walkers are final and
-            ``hook("written", path)`` after each file of a walker is written (for tests and
-            callers that want the takes in memory).
+        timings: filled with seconds per stage when given (``fit``, ``sample+refine``,
+            ``check``, ``write``, ``preview``; the stages interleave, each is a sum).
+        hook: called as ``hook("written", path)`` after a walker's BVH (``path``) and plan are
+            written, in the temporary folder (again for a walker :func:`keep_apart`
+            re-placed), and as ``hook("walker", Walker)`` for each final walker, in index
+            order, with its take, once all are final (for tests and callers that want the
+            takes in memory: keeping them all holds them all).
 
     Returns:
         The manifest (also written as ``manifest.json``), with ``"summary"`` the table text.
     """
-    import time
-
     check_options(n, seconds, layout, spacing, plan, batch, radius, area)
     target = check_target(out, force)
     model, takes = load_source(source)
     stages = timings if timings is not None else {}
+    clock = _Clock(stages)
     bar = _Bar(progress, 3 * n + 3)
-    t0 = time.perf_counter()
     bar.stage("fit")
-    if model is None:
-        model = StyleModel().fit(takes)
-    sources = [model.prepare(t) for t in takes] if takes else data_motions(model)
+    with clock("fit"):
+        if model is None:
+            model = StyleModel().fit(takes)
+        sources = [model.prepare(t) for t in takes] if takes else data_motions(model)
     bar.update(1)
-    stages["fit"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
-    bar.stage("sample+refine")
-    params = refine_params(iterations)
-    pitch = plan_pitch(plan, layout, spacing, radius)
-    placements = place(n, layout, spacing, seed, pitch, area)
-    plans, placements = character_plans(model, plan, placements, seconds, seed, layout,
-                                        spacing, radius, **(plan_options or {}))
-    walkers: list[Walker] = []
-    for k0 in range(0, n, batch):
-        k1 = min(n, k0 + batch)
-        walkers += synthesize_walkers(model, range(k0, k1), seconds, seed,
-                                      None if plans is None else plans[k0:k1],
-                                      placements[k0:k1], params)
-        bar.update(k1 - k0)
-    min_dist, replaced = keep_apart(model, walkers, seconds, seed, spacing, params)
-    if hook is not None:
-        hook("walkers", walkers)
-    stages["sample+refine"] = time.perf_counter() - t0
-
-    t0 = time.perf_counter()
-    bar.stage("check")
-    humanoid = build_humanoid(sources[0].skeleton)
-    figures = []
-    for w in walkers:
-        steps = w.plan.check_steps() if w.plan is not None else None
-        figures.append(_figures(check(w.motion, plan=steps, humanoid=humanoid)))
-        bar.update(1)
-    source_figures = [{"name": m.name, **_figures(check(m, humanoid=humanoid))}
-                      for m in sources]
-    stages["check"] = time.perf_counter() - t0
-
-    manifest = {
-        "format": "torchtexture-crowd", "version": 1,
-        "n": n, "seconds": float(seconds), "fps": float(model.fps), "seed": int(seed),
-        "layout": layout, "spacing_m": float(spacing), "plan": plan,
-        "radius_m": float(ring_radius(n, spacing, radius) if plan == "circle"
-                          and layout == "circle" else radius),
-        "refine_iterations": params.iterations, "batch": batch,
-        "sources": [m.name for m in sources], "style": "style.pt",
-        "min_root_distance_m": float(min_dist), "replaced": replaced,
-        "files": {"scene": "crowd.glb", "style": "style.pt", "manifest": "manifest.json",
-                  **({"preview": "preview.png", "preview_gif": "preview.gif"}
-                     if preview else {})},
-        "characters": [character_entry(w, f, seed, seconds, iterations)
-                       for w, f in zip(walkers, figures, strict=True)],
-        "crowd": crowd_stats(figures),
-        "source_takes": source_figures,
-        "versions": versions(),
-    }
-    manifest["summary"] = summary_table(manifest)
-
-    t0 = time.perf_counter()
-    bar.stage("write")
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp",
                                 dir=_parent(target)))
     try:
-        _open_mode(tmp)
-        (tmp / "walkers").mkdir()
-        if plans is not None or plan == "timeline":
-            (tmp / "plans").mkdir()
-        model.save(tmp / "style.pt")
-        for w in walkers:
-            write_bvh(w.motion, tmp / "walkers" / f"{w.motion.name}.bvh")
-            if w.plan is not None:
-                w.plan.to_json(tmp / "plans" / f"{w.motion.name}.plan.json")
-            if hook is not None:
-                hook("written", tmp / "walkers" / f"{w.motion.name}.bvh")
-            bar.update(1)
-        write_gltf([w.motion for w in walkers], tmp / "crowd.glb",
-                   names=[w.motion.name for w in walkers])
-        stages["write"] = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        if preview:
-            bar.stage("preview")
-            render_preview([w.motion for w in walkers], tmp / "preview.png",
-                           tmp / "preview.gif", seconds=min(gif_seconds, seconds), fps=10.0)
-        stages["preview"] = time.perf_counter() - t0
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
-        _replace_folder(tmp, target)
+        with clock("sample+refine"):
+            params = refine_params(iterations)
+            pitch = plan_pitch(plan, layout, spacing, radius)
+            placements = place(n, layout, spacing, seed, pitch, area)
+            plans, placements = character_plans(model, plan, placements, seconds, seed, layout,
+                                                spacing, radius, **(plan_options or {}))
+        with clock("write"):
+            _open_mode(tmp)
+            (tmp / "walkers").mkdir()
+            if plans is not None or plan == "timeline":
+                (tmp / "plans").mkdir()
+            model.save(tmp / "style.pt")
+        with clock("check"):
+            humanoid = build_humanoid(sources[0].skeleton)
+        folder = _Folder(tmp, humanoid, clock, hook)
+
+        bar.stage("sample+refine, check, write")
+        records: list[WalkerRecord] = []
+        for k0 in range(0, n, batch):
+            k1 = min(n, k0 + batch)
+            with clock("sample+refine"):
+                walkers = synthesize_walkers(model, range(k0, k1), seconds, seed,
+                                             None if plans is None else plans[k0:k1],
+                                             placements[k0:k1], params)
+            bar.update(k1 - k0)
+            for w in walkers:
+                records.append(folder.keep(w))
+                bar.update(2)
+            del walkers, w  # the batch's takes, before the next batch is synthesised
+        bar.stage("keep apart")
+        with clock("sample+refine"):
+            min_dist, replaced = keep_apart(model, records, seconds, seed, spacing, params,
+                                            folder.motion, folder.keep)
+        with clock("check"):
+            source_figures = [{"name": m.name, **_figures(check(m, humanoid=humanoid))}
+                              for m in sources]
+
+        manifest = {
+            "format": "torchtexture-crowd", "version": 1,
+            "n": n, "seconds": float(seconds), "fps": float(model.fps), "seed": int(seed),
+            "layout": layout, "spacing_m": float(spacing), "plan": plan,
+            "radius_m": float(ring_radius(n, spacing, radius) if plan == "circle"
+                              and layout == "circle" else radius),
+            "refine_iterations": params.iterations, "batch": batch,
+            "sources": [m.name for m in sources], "style": "style.pt",
+            "min_root_distance_m": float(min_dist), "replaced": replaced,
+            "files": {"scene": "crowd.glb", "style": "style.pt", "manifest": "manifest.json",
+                      **({"preview": "preview.png", "preview_gif": "preview.gif"}
+                         if preview else {})},
+            "characters": [character_entry(r, r.figures, seed, seconds, iterations)
+                           for r in records],
+            "crowd": crowd_stats([r.figures for r in records]),
+            "source_takes": source_figures,
+            "versions": versions(),
+        }
+        manifest["summary"] = summary_table(manifest)
+
+        _give_back_free_memory()
+        bar.stage("scene")
+        with clock("write"), SceneWriter(spill_dir=folder.spill) as scene:
+            for r in records:  # one take in memory at a time
+                motion = folder.motion(r)
+                scene.add(motion, r.name)
+                if hook is not None:
+                    hook("walker", Walker(r.index, motion, r.plan, r.placement, r.transform,
+                                          r.refinement))
+                del motion
+            scene.save(tmp / "crowd.glb")
+        bar.update(1)
+        with clock("preview"):
+            if preview:
+                bar.stage("preview")
+                gif_seconds = min(gif_seconds, seconds)
+                frames = _PreviewFrames([r.duration for r in records], gif_seconds,
+                                        _PREVIEW_FPS)
+                shown = [frames.take(folder.motion(r)) for r in records]  # a few frames each
+                render_preview(shown, tmp / "preview.png", tmp / "preview.gif",
+                               seconds=gif_seconds, fps=_PREVIEW_FPS)
+                del shown
+        with clock("write"):
+            shutil.rmtree(folder.spill)
+            (tmp / "manifest.json").write_text(json.dumps(manifest, indent=1) + "\n")
+            _replace_folder(tmp, target)
         bar.update(1)
     finally:
         if tmp.exists():
@@ -282,48 +348,52 @@ def synthesize_walkers(model: StyleModel, indices: range, seconds: float, seed: 
     return out
 
 
-def keep_apart(model: StyleModel, walkers: list[Walker], seconds: float, seed: int,
-               spacing: float, params: RefineParams, rounds: int = 3) -> tuple[float, list]:
+def keep_apart(model: StyleModel, records: list[WalkerRecord], seconds: float, seed: int,
+               spacing: float, params: RefineParams, load: Callable[[WalkerRecord], Motion],
+               keep: Callable[[Walker], WalkerRecord], rounds: int = 3) -> tuple[float, list]:
     """Re-place characters closer than :data:`MIN_DISTANCE` to another, in a free lane, and
-    re-synthesise them there. Returns the least root-to-root distance left and what moved."""
+    re-synthesise them there (a ``timeline`` take, ``load``-ed back, is moved rigidly);
+    ``keep`` checks and writes the new walker and gives the record that replaces the old one
+    in ``records``. Returns the least root-to-root distance left and what moved."""
     replaced = []
     for _ in range(rounds):
-        tracks = root_tracks([w.motion for w in walkers])
+        tracks = padded_tracks([r.track for r in records])
         dist = pair_min_distances(tracks)
         bad = offenders(dist, MIN_DISTANCE)
         if not bad:
             break
-        keep = np.ones(len(walkers), bool)
-        keep[bad] = False
+        ok = np.ones(len(records), bool)
+        ok[bad] = False
         for k in bad:
-            w = walkers[k]
-            dx = free_lane_shift(tracks, keep, k, spacing)
-            pl = Placement(w.placement.x + dx, w.placement.z, w.placement.heading)
-            if _timeline(w):  # placed rigidly: move it further
-                x, z, h = w.transform
-                new = Walker(k, moved(w.motion, dx, 0.0, 0.0), w.plan.shifted(dx, 0.0, 0.0),
-                             pl, (x + dx, z, h), w.refinement)
+            r = records[k]
+            dx = free_lane_shift(tracks, ok, k, spacing)
+            pl = Placement(r.placement.x + dx, r.placement.z, r.placement.heading)
+            if _timeline(r):  # placed rigidly: move it further
+                x, z, h = r.transform
+                new = Walker(k, moved(load(r), dx, 0.0, 0.0), r.plan.shifted(dx, 0.0, 0.0),
+                             pl, (x + dx, z, h), r.refinement)
             else:
                 (new,) = synthesize_walkers(model, range(k, k + 1), seconds, seed,
-                                            [w.plan.shifted(dx, 0.0, 0.0)], [pl], params)
+                                            [r.plan.shifted(dx, 0.0, 0.0)], [pl], params)
             j = int(np.argmin(dist[k]))
             replaced.append({"index": k, "dx_m": round(dx, 4), "was_within_m":
                              round(float(dist[k, j]), 4), "of": j})
-            walkers[k] = new
-            tracks[k] = root_tracks([new.motion])[0][: tracks.shape[1]]
-            keep[k] = True
-    dist = pair_min_distances(root_tracks([w.motion for w in walkers]))
-    return (float(dist.min()) if len(walkers) > 1 else math.inf), replaced
+            records[k] = keep(new)
+            del new
+            tracks[k] = records[k].track[: tracks.shape[1]]
+            ok[k] = True
+    dist = pair_min_distances(padded_tracks([r.track for r in records]))
+    return (float(dist.min()) if len(records) > 1 else math.inf), replaced
 
 
-def _timeline(w: Walker) -> bool:
+def _timeline(w: Walker | WalkerRecord) -> bool:
     return w.plan is not None and w.plan.name == "timeline"
 
 
-def character_entry(w: Walker, figures: dict, seed: int, seconds: float,
+def character_entry(w: WalkerRecord, figures: dict, seed: int, seconds: float,
                     iterations: int | None) -> dict:
     """The manifest entry of one character, with the command that regenerates it alone."""
-    name = w.motion.name
+    name = w.name
     it = "" if iterations is None else f" --iterations {iterations}"
     timeline = w.plan is None or _timeline(w)
     plan_arg = "--refine --plan timeline" if timeline else f"--plan plans/{name}.plan.json"
@@ -340,6 +410,129 @@ def character_entry(w: Walker, figures: dict, seed: int, seconds: float,
         x, z, h = w.transform
         entry["regenerate_then_move"] = {"dx_m": x, "dz_m": z, "turn_deg": math.degrees(h)}
     return entry
+
+
+class _Folder:
+    """The export's temporary folder as walkers arrive: their files, and their takes spilled
+    (exact channels, ``.spill/walker_###.npy``, removed before the folder is renamed) so that
+    no take has to stay in memory."""
+
+    def __init__(self, root: Path, humanoid: Humanoid, clock: _Clock,
+                 hook: Hook | None) -> None:
+        self.root, self.humanoid, self.clock, self.hook = root, humanoid, clock, hook
+        self.spill = root / ".spill"
+        self.spill.mkdir()
+
+    def keep(self, w: Walker) -> WalkerRecord:
+        """Check ``w`` in MuJoCo, write its BVH and plan (over an earlier walker of its
+        index), spill its take; its record."""
+        m, name = w.motion, w.motion.name
+        with self.clock("check"):
+            steps = w.plan.check_steps() if w.plan is not None else None
+            figures = _figures(check(m, plan=steps, humanoid=self.humanoid))
+        with self.clock("write"):
+            bvh = self.root / "walkers" / f"{name}.bvh"
+            write_bvh(m, bvh)
+            if w.plan is not None:
+                w.plan.to_json(self.root / "plans" / f"{name}.plan.json")
+            np.save(self.spill / f"{name}.npy", m.channels)
+        if self.hook is not None:
+            self.hook("written", bvh)
+        with self.clock("sample+refine"):
+            track = m.root_positions()[:, [0, 2]]
+        return WalkerRecord(w.index, name, w.plan, w.placement, w.transform, w.refinement,
+                            figures, track, m.duration, m.slice(0, 1))
+
+    def motion(self, r: WalkerRecord) -> Motion:
+        """The take of ``r`` as it was kept (the very channels)."""
+        return r.template.with_channels(np.load(self.spill / f"{r.name}.npy"))
+
+
+class _PreviewFrames:
+    """Each walker cut down to the frames :func:`render_preview` draws of it: a shorter take
+    that it draws alike, so the preview needs only those of every walker in memory.
+
+    ``render_preview(takes, png, gif, seconds=seconds, fps=fps)`` draws the still at half the
+    shortest take's duration and the GIF at ``0, 1 / fps, …``: frame
+    ``clip(round(t * take.fps))`` of each take at each instant ``t``. The cut take has the
+    same duration (so the same still's instant) and a frame rate at which that formula picks,
+    at every one of those instants, a frame holding the take's own frame; its other frames
+    are any of the take's. It has about ``duration × fps`` frames, the fewest that keep the
+    instants apart; the take itself where none fits. Instants and formula are those of
+    :mod:`torchtexture.crowd.preview` (``tests/crowd/test_export.py`` draws both ways and
+    compares the bytes)."""
+
+    def __init__(self, durations: Sequence[float], seconds: float, fps: float) -> None:
+        still = 0.5 * min(durations)
+        gif = 0.0 + np.arange(max(1, round(seconds * fps))) / fps
+        self.times = np.array([still, *gif])
+        self.cuts: dict[tuple[int, float], tuple[float, np.ndarray]] = {}
+
+    def take(self, m: Motion) -> Motion:
+        """``m`` cut down (its frames at the preview's instants)."""
+        key = (m.num_frames, float(m.fps))
+        if key not in self.cuts:
+            self.cuts[key] = self._cut(*key)
+        fps, rows = self.cuts[key]
+        return m.with_channels(m.channels[rows], fps=fps)
+
+    def _cut(self, frames: int, fps: float) -> tuple[float, np.ndarray]:
+        """Frame rate and source frame of each frame of the cut take of ``frames`` at
+        ``fps``; ``(fps, arange(frames))`` when no shorter take fits."""
+        want = np.clip(np.round(self.times * fps).astype(np.int64), 0, frames - 1)
+        duration = frames / fps
+        for length in range(1, frames):
+            f = fps * length / frames
+            for _ in range(4):  # the duration must be the very same float
+                if length / f == duration:
+                    break
+                f = np.nextafter(f, np.inf if length / f > duration else -np.inf)
+            if length / f != duration:
+                continue
+            got = np.clip(np.round(self.times * f).astype(np.int64), 0, length - 1)
+            rows = np.minimum(np.arange(length) * frames // length, frames - 1)
+            rows[got] = want
+            if np.array_equal(rows[got], want):  # no frame wanted twice with two sources
+                return float(f), rows
+        return fps, np.arange(frames)
+
+
+def _give_back_free_memory() -> None:
+    """Hand the C heap's free pages back to the system (glibc's ``malloc_trim``; nothing
+    where there is none). The batches' synthesis leaves a few hundred MB of freed but
+    resident heap, in holes that the scene's and the preview's allocations (Python objects
+    in arenas of their own) do not reuse: they would pile up on top of it."""
+    try:
+        trim = ctypes.CDLL(None).malloc_trim
+    except (AttributeError, OSError, TypeError):
+        return
+    trim(0)
+
+
+class _Clock:
+    """Seconds per stage, summed over the times a stage is entered; a stage entered inside
+    another pauses the outer one."""
+
+    def __init__(self, stages: dict) -> None:
+        self.stages = stages
+        self.stack: list[str] = []
+        self.t = time.perf_counter()
+
+    @contextmanager
+    def __call__(self, name: str) -> Iterator[None]:
+        self._charge()
+        self.stack.append(name)
+        try:
+            yield
+        finally:
+            self._charge()
+            self.stack.pop()
+
+    def _charge(self) -> None:
+        now = time.perf_counter()
+        if self.stack:
+            self.stages[self.stack[-1]] = self.stages.get(self.stack[-1], 0.0) + now - self.t
+        self.t = now
 
 
 def _figures(d: dict) -> dict:

@@ -12,15 +12,22 @@ translation (OFFSET, or position channels where present) then its local rotation
 glTF ``T * R`` of a node, so the world positions that a glTF viewer computes are those of
 :meth:`Motion.positions`. Units are metres and +Y is up in BVH (CMU) and glTF alike.
 
-The container is built with :mod:`pygltflib`; the binary blob is filled from numpy arrays.
+The container is built with :mod:`pygltflib`; the binary blob is filled from numpy arrays, the
+animation (the bulk of it) through a spill, so :class:`SceneWriter` can take one character at a
+time and stream it to the file.
 """
 
 from __future__ import annotations
 
 import colorsys
+import io
 import os
+import shutil
+import struct
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import pygltflib as g
@@ -30,11 +37,12 @@ from ..motion.motion import Motion
 from ..motion.skeleton import Skeleton
 from .transform import as_motions
 
-__all__ = ["read_gltf_summary", "write_gltf"]
+__all__ = ["SceneWriter", "read_gltf_summary", "write_gltf"]
 
 _FLOAT = g.FLOAT
 _SIDES = 6  # prism sides per bone
 _MIN_BONE = 1e-4  # bones shorter than this (metres) get no geometry
+_GLB_HEADER, _CHUNK_HEADER = 12, 8  # bytes: magic, version, length; length, type
 
 
 # --------------------------------------------------------------------------- public API
@@ -65,9 +73,7 @@ def write_gltf(
     fps = float(motions[0].fps)
     for i, m in enumerate(motions):
         if abs(m.fps - fps) > 1e-6 * fps:
-            raise ValueError(f"all motions must share one frame rate: motions[0] is at {fps:g} "
-                             f"fps but motions[{i}] ({m.name!r}) is at {m.fps:g} fps; resample "
-                             "first")
+            raise ValueError(_fps_message(fps, m, i))
     if names is None:
         names = [f"walker{i:03d}" for i in range(len(motions))]
     names = [str(n) for n in names]
@@ -76,24 +82,84 @@ def write_gltf(
                          f"({len(motions)})")
     if len(set(names)) != len(names):
         raise ValueError("names must be unique")
-    if floor_size is not None and not floor_size > 0:
-        raise ValueError(f"floor_size must be a positive number of metres, got {floor_size}")
+    with SceneWriter(floor_size) as scene:
+        for motion, name in zip(motions, names, strict=True):
+            scene.add(motion, name)
+        return scene.save(path)
 
-    builder = _Builder()
-    scene_nodes: list[int] = []
-    layouts: dict[int, tuple[Skeleton, int, tuple]] = {}  # -> (skeleton, ibm, geometry)
-    time_accessors: dict[int, int] = {}
-    anim = g.Animation(name="crowd")
-    root_xz = []
-    for ci, (motion, name) in enumerate(zip(motions, names, strict=True)):
+
+class SceneWriter:
+    """A crowd scene built one character at a time: :func:`write_gltf` for crowds that are not
+    held in memory at once.
+
+    :meth:`add` turns a take into its character (nodes, skin, body, animation channels) and
+    appends its animation data (the file's bulk) to a spill, so only the document's JSON part
+    grows with the crowd; :meth:`save` writes the ``.glb`` with its binary chunk streamed from
+    the spill. The bytes are those :func:`write_gltf` writes for the same takes and names.
+
+    Args:
+        floor_size: as for :func:`write_gltf`.
+        spill_dir: folder of the spill, an anonymous temporary file there (gone when the
+            writer is closed, or the process ends); ``None`` keeps the animation in memory.
+
+    Use it as a context manager (or call :meth:`close`).
+    """
+
+    def __init__(self, floor_size: float | None = None,
+                 spill_dir: str | os.PathLike | None = None) -> None:
+        if floor_size is not None and not floor_size > 0:
+            raise ValueError(f"floor_size must be a positive number of metres, got {floor_size}")
+        self.floor_size = floor_size
+        spill: BinaryIO = (io.BytesIO() if spill_dir is None
+                           else tempfile.TemporaryFile(dir=spill_dir))
+        self.builder = _Builder(spill)
+        self.scene_nodes: list[int] = []
+        self.layouts: list[tuple[Skeleton, int, tuple]] = []  # (skeleton, ibm, geometry)
+        self.time_accessors: dict[int, int] = {}
+        self.anim = g.Animation(name="crowd")
+        self.fps: float | None = None  # the first take's
+        self.names: set[str] = set()
+        self.xz_lo = np.full(2, np.inf)  # root x, z extent so far (the floor's)
+        self.xz_hi = np.full(2, -np.inf)
+
+    def __enter__(self) -> SceneWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Drop the spill (its file, where it has one)."""
+        self.builder.spill.close()
+
+    def add(self, motion: Motion, name: str) -> None:
+        """Character ``len(added)``: ``motion`` (at the first take's frame rate) as ``name``
+        (unique). Raises ``ValueError`` otherwise."""
+        if not isinstance(motion, Motion):
+            raise TypeError(f"expected a Motion, got a {type(motion).__name__}")
+        ci = len(self.names)
+        if self.fps is None:
+            self.fps = float(motion.fps)
+        fps = self.fps
+        if abs(motion.fps - fps) > 1e-6 * fps:
+            raise ValueError(_fps_message(fps, motion, ci))
+        name = str(name)
+        if name in self.names:
+            raise ValueError("names must be unique")
+        self.names.add(name)
+        builder = self.builder
         sk = motion.skeleton
-        key = next((k for k, (s, _, _) in layouts.items() if s.same_layout(sk, atol=1e-9)), None)
+        key = next((k for k, (s, _, _) in enumerate(self.layouts)
+                    if s.same_layout(sk, atol=1e-9)), None)
         if key is None:
-            key = len(layouts)
-            layouts[key] = (sk, builder.inverse_bind_matrices(sk), builder.body_geometry(sk))
-        _, ibm, geom = layouts[key]
+            key = len(self.layouts)
+            self.layouts.append((sk, builder.inverse_bind_matrices(sk),
+                                 builder.body_geometry(sk)))
+        _, ibm, geom = self.layouts[key]
         rot, trans, rot_joints, trans_joints = _joint_tracks(motion)
-        root_xz.append(trans[:, 0, [0, 2]])
+        xz = trans[:, 0, [0, 2]]
+        self.xz_lo = np.minimum(self.xz_lo, xz.min(axis=0))
+        self.xz_hi = np.maximum(self.xz_hi, xz.max(axis=0))
 
         # A group node per character, so importers (Blender) make one armature per character;
         # the skinned mesh node stays at the scene root (its parents' transforms would be
@@ -117,14 +183,15 @@ def write_gltf(
             g.Primitive(attributes=g.Attributes(**attrs), indices=indices, material=material)]))
         body = len(builder.gltf.nodes)
         builder.gltf.nodes.append(g.Node(name=f"{name}_body", mesh=mesh, skin=skin))
-        scene_nodes += [group, body]
+        self.scene_nodes += [group, body]
 
         T = motion.num_frames
-        if T not in time_accessors:
+        if T not in self.time_accessors:
             times = np.arange(T, dtype=np.float64) / fps
-            time_accessors[T] = builder.data_accessor(times.astype(np.float32)[:, None],
-                                                      "SCALAR", minmax=True)
-        t_acc = time_accessors[T]
+            self.time_accessors[T] = builder.data_accessor(times.astype(np.float32)[:, None],
+                                                           "SCALAR", minmax=True)
+        t_acc = self.time_accessors[T]
+        anim = self.anim
         for path_name, joints, values in (("translation", trans_joints, trans),
                                           ("rotation", rot_joints, rot)):
             if len(joints) == 0:
@@ -138,15 +205,26 @@ def write_gltf(
                     sampler=len(anim.samplers) - 1,
                     target=g.AnimationChannelTarget(node=base + int(j), path=path_name)))
 
-    xz = np.concatenate(root_xz, axis=0)
-    centre = (xz.min(axis=0) + xz.max(axis=0)) / 2
-    size = float(floor_size) if floor_size is not None else float(np.ptp(xz, axis=0).max()) + 2
-    scene_nodes.insert(0, builder.floor(centre, size))
-    if anim.channels:
-        builder.gltf.animations.append(anim)
-    builder.gltf.scenes.append(g.Scene(name="crowd", nodes=scene_nodes))
-    builder.gltf.scene = 0
-    return builder.save(Path(path))
+    def save(self, path: str | os.PathLike) -> Path:
+        """The floor under the characters added, then the ``.glb`` written atomically to
+        ``path`` (once: the writer is spent). Returns the path."""
+        if not self.names:
+            raise ValueError("write_gltf needs at least one Motion, got an empty sequence")
+        builder = self.builder
+        centre = (self.xz_lo + self.xz_hi) / 2
+        size = (float(self.floor_size) if self.floor_size is not None
+                else float((self.xz_hi - self.xz_lo).max()) + 2)
+        self.scene_nodes.insert(0, builder.floor(centre, size))
+        if self.anim.channels:
+            builder.gltf.animations.append(self.anim)
+        builder.gltf.scenes.append(g.Scene(name="crowd", nodes=self.scene_nodes))
+        builder.gltf.scene = 0
+        return builder.save(Path(path))
+
+
+def _fps_message(fps: float, m: Motion, i: int) -> str:
+    return (f"all motions must share one frame rate: motions[0] is at {fps:g} fps but "
+            f"motions[{i}] ({m.name!r}) is at {m.fps:g} fps; resample first")
 
 
 def read_gltf_summary(path: str | os.PathLike) -> dict:
@@ -225,24 +303,25 @@ def _character_colour(i: int) -> tuple[float, float, float]:
 
 # --------------------------------------------------------------------------- glTF builder
 class _Builder:
-    """One glTF document and its binary blob, assembled buffer view by buffer view."""
+    """One glTF document and its binary blob, assembled buffer view by buffer view: the
+    animation data (one shared view) appended to ``spill`` as it comes, every other view's
+    bytes kept (the bodies, the floor: small)."""
 
-    def __init__(self) -> None:
+    def __init__(self, spill: BinaryIO) -> None:
         self.gltf = g.GLTF2(asset=g.Asset(version="2.0", generator="torchtexture.crowd.gltf"))
         self.gltf.buffers.append(g.Buffer(byteLength=0))
-        self.parts: list[bytes] = []
-        self.offset = 0
-        self.data_parts: list[bytes] = []  # animation inputs/outputs: one shared view
+        self.blobs: dict[int, bytes] = {}  # view -> its bytes, but for the data view
+        self.spill = spill  # the data view's bytes
         self.data_offset = 0
-        self.data_view = self.view(b"")  # byteLength/offset fixed up in save()
+        self.data_view = self.view(b"")  # byteLength fixed up in save()
 
     def view(self, data: bytes, target: int | None = None) -> int:
-        self.gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=self.offset,
+        """A buffer view of ``data``; its offset in the buffer is fixed in :meth:`save`."""
+        self.gltf.bufferViews.append(g.BufferView(buffer=0, byteOffset=0,
                                                   byteLength=len(data), target=target))
-        pad = -len(data) % 4
-        self.parts.append(data + b"\0" * pad)
-        self.offset += len(data) + pad
-        return len(self.gltf.bufferViews) - 1
+        i = len(self.gltf.bufferViews) - 1
+        self.blobs[i] = data
+        return i
 
     def accessor(self, view: int, offset: int, arr: np.ndarray, kind: str,
                  minmax: bool = False, component: int = _FLOAT) -> int:
@@ -258,7 +337,7 @@ class _Builder:
         """Accessors for ``block[i]`` (each ``(count, width)`` float32), one shared view."""
         data = np.ascontiguousarray(block, dtype=np.float32)
         start = self.data_offset
-        self.data_parts.append(data.tobytes())
+        self.spill.write(data.tobytes())
         self.data_offset += data.nbytes
         stride = data[0].nbytes
         return [self.accessor(self.data_view, start + i * stride, data[i], kind, minmax)
@@ -323,26 +402,39 @@ class _Builder:
         return len(self.gltf.nodes) - 1
 
     def save(self, path: Path) -> Path:
-        """Blob assembled, data view placed last, written to ``path`` atomically. The
-        pieces are dropped as soon as they are joined and the file's chunks are written one
-        by one, so the scene is held about twice, not five times (it is the export's largest
-        allocation: every walker's animation)."""
-        data = b"".join(self.data_parts)
-        self.data_parts = []
-        dv = self.gltf.bufferViews[self.data_view]
-        dv.byteOffset, dv.byteLength = self.offset, len(data)
-        self.parts.append(data)
-        del data
-        blob = b"".join(self.parts)
-        self.parts = []
-        self.gltf.buffers[0].byteLength = len(blob)
-        self.gltf.set_binary_blob(blob)
-        del blob
+        """The ``.glb`` written to ``path`` atomically, chunk by chunk, the data view streamed
+        from the spill.
+
+        The layout is the one :meth:`pygltflib.GLTF2.save_to_bytes` gives (the views packed
+        in index order, each padded to the alignment; the JSON chunk padded with spaces so
+        the binary chunk starts aligned), so the bytes are those of pygltflib's own writer,
+        without the whole blob in memory (a few copies of it, there)."""
+        align = self.gltf.required_alignment()
+        offset = 0
+        for i, view in enumerate(self.gltf.bufferViews):
+            if i == self.data_view:
+                view.byteLength = self.data_offset
+            view.buffer, view.byteOffset = 0, offset
+            offset += view.byteLength + -view.byteLength % align
+        self.gltf.buffers = [g.Buffer(byteLength=offset)]
+        json_blob = self.gltf.gltf_to_json(separators=(",", ":"), indent=None).encode("utf-8")
+        json_blob += b" " * (-(_GLB_HEADER + len(json_blob)) % align)
+        length = _GLB_HEADER + 2 * _CHUNK_HEADER + len(json_blob) + offset
 
         def write(tmp: Path) -> None:
             with tmp.open("wb") as fh:
-                for chunk in self.gltf.save_to_bytes():
-                    fh.write(chunk)
+                fh.write(g.MAGIC + struct.pack("<II", g.GLTF_VERSION, length))
+                fh.write(struct.pack("<I", len(json_blob)) + g.JSON.encode("utf-8"))
+                fh.write(json_blob)
+                fh.write(struct.pack("<I", offset) + g.BIN.encode("utf-8"))
+                for i, view in enumerate(self.gltf.bufferViews):
+                    if i == self.data_view:
+                        self.spill.flush()
+                        self.spill.seek(0)
+                        shutil.copyfileobj(self.spill, fh, 1 << 20)
+                    else:
+                        fh.write(self.blobs[i])
+                    fh.write(b"\0" * (-view.byteLength % align))
 
         return atomic_write(path, write)
 

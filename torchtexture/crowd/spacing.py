@@ -8,14 +8,17 @@ scene) to a lane of its own beyond every other character's path.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import torch
 
 
-def pair_min_distances(tracks: np.ndarray, chunk_elems: int = 20_000_000) -> np.ndarray:
+def pair_min_distances(tracks: np.ndarray, chunk_elems: int = 2_000_000) -> np.ndarray:
     """``(n, n)`` least horizontal distance over time between every pair of root tracks
     ``(n, T, 2)`` (``x``, ``z`` in m); the diagonal is ``inf``. Tracks of different lengths
-    must be padded with their last value first."""
+    must be padded with their last value first. The time chunks hold about ``chunk_elems``
+    distances (16 MB of float64) whatever ``n`` (the distances do not depend on them)."""
     x = torch.as_tensor(np.asarray(tracks, dtype=np.float64))
     n, T, _ = x.shape
     best = torch.full((n, n), float("inf"), dtype=torch.float64)
@@ -52,10 +55,15 @@ def free_lane_shift(tracks: np.ndarray, keep: np.ndarray, k: int, spacing: float
 
 def root_tracks(motions) -> np.ndarray:
     """``(n, T, 2)`` root ``x``, ``z`` of each motion, shorter ones padded with their end."""
-    T = max(m.num_frames for m in motions)
-    out = np.zeros((len(motions), T, 2))
-    for i, m in enumerate(motions):
-        r = m.root_positions()[:, [0, 2]]
+    return padded_tracks([m.root_positions()[:, [0, 2]] for m in motions])
+
+
+def padded_tracks(tracks: Sequence[np.ndarray]) -> np.ndarray:
+    """``(n, T, 2)`` of ``n`` tracks ``(T_i, 2)``, shorter ones padded with their end
+    (``T`` the longest)."""
+    T = max(len(r) for r in tracks)
+    out = np.zeros((len(tracks), T, 2))
+    for i, r in enumerate(tracks):
         out[i, : len(r)] = r
         out[i, len(r):] = r[-1]
     return out
