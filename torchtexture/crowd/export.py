@@ -171,7 +171,7 @@ def refine_params(iterations: int | None) -> RefineParams:
 # ---------------------------------------------------------------------------- export
 def export(source: Source | Sequence[Source], out: str | os.PathLike, n: int = 50,
            seconds: float = 10.0, layout: str = "grid", spacing: float = 1.5,
-           plan: str = "straight", seed: int = 0, force: bool = False, batch: int = 25,
+           plan: str = "straight", seed: int = 0, force: bool = False, batch: int = 50,
            progress: bool = True, iterations: int | None = None, radius: float = 3.0,
            area: float | None = None, preview: bool = True, gif_seconds: float = 3.0,
            plan_options: dict | None = None, timings: dict | None = None,
