@@ -98,17 +98,22 @@ def test_gltf_valid_with_counts(crowd, gltf_validator) -> None:
     assert issues["numErrors"] == 0, issues["messages"]
 
 
+def _assert_figures_are_the_check(out, entry: dict, m, hum) -> None:
+    """A manifest entry's figures are ``physics.check`` of its written BVH and plan."""
+    got = check(m, plan=FootPlan.from_json(out / entry["plan_file"]).check_steps(),
+                humanoid=hum)
+    for key, want in entry["check"].items():
+        tol = 0.01 if key == "skate_ratio" else 0.05
+        assert got[key] == pytest.approx(want, abs=tol), (entry["name"], key)
+
+
 def test_manifest_figures_are_the_check_of_the_files(crowd) -> None:
     out, manifest, _ = crowd
     hum = None
     for e in manifest["characters"]:
         m = read_bvh(out / e["bvh"])
         hum = hum or build_humanoid(m.skeleton)
-        got = check(m, plan=FootPlan.from_json(out / e["plan_file"]).check_steps(),
-                    humanoid=hum)
-        for key, want in e["check"].items():
-            tol = 0.01 if key == "skate_ratio" else 0.05
-            assert got[key] == pytest.approx(want, abs=tol), (e["name"], key)
+        _assert_figures_are_the_check(out, e, m, hum)
     worst = manifest["crowd"]["worst"]
     assert worst["skate_mm"] == max(e["check"]["skate_mm"] for e in manifest["characters"])
 
@@ -177,11 +182,7 @@ def test_kept_apart_walkers_replaced_files_and_figures(crowded) -> None:
         assert (out / e["plan_file"]).read_text() == w.plan.to_json()
         assert e["placement"] == w.placement.to_dict()
         hum = hum or build_humanoid(m.skeleton)
-        got = check(m, plan=FootPlan.from_json(out / e["plan_file"]).check_steps(),
-                    humanoid=hum)
-        for key, want in e["check"].items():
-            tol = 0.01 if key == "skate_ratio" else 0.05
-            assert got[key] == pytest.approx(want, abs=tol), (e["name"], key)
+        _assert_figures_are_the_check(out, e, m, hum)
     assert all(r["dx_m"] > 0 for r in manifest["replaced"])  # to a free lane on +X
     roots = np.stack([read_bvh(out / e["bvh"]).root_positions()[:, [0, 2]]
                       for e in manifest["characters"]])

@@ -16,7 +16,7 @@ from torchtexture.motion.soles import sole
 from torchtexture.physics import build_humanoid, check, mujoco_to_bvh, replay
 from torchtexture.physics.replay import box_corners
 from torchtexture.style.refine import RefineParams, _roughness, _slots
-from torchtexture.style.window_density import WindowDensity, _LogSumKernels
+from torchtexture.style.window_density import WindowDensity
 
 FAST = RefineParams()
 
@@ -32,16 +32,6 @@ def model(cmu_path):
 def refined(model):
     """Two characters × 3 s, refined on their own timelines."""
     return model.synthesize(2, seconds=3, seed=5, refine=True, refine_params=FAST)
-
-
-def test_kernel_sum_is_exact_and_its_gradient_analytic():
-    g = torch.Generator().manual_seed(0)
-    q = torch.randn(3, 5, 4, dtype=torch.float64, generator=g, requires_grad=True)
-    d = torch.randn(3, 7, 4, dtype=torch.float64, generator=g)
-    half = 0.5 * (d**2).sum(-1)
-    brute = torch.logsumexp(-0.5 * ((q.unsqueeze(2) - d.unsqueeze(1)) ** 2).sum(-1), -1)
-    torch.testing.assert_close(_LogSumKernels.apply(q, d, half), brute)
-    assert torch.autograd.gradcheck(lambda x: _LogSumKernels.apply(x, d, half), (q,))
 
 
 def test_window_density_matches_a_brute_force_kde():
@@ -62,6 +52,29 @@ def test_window_density_matches_a_brute_force_kde():
     ref = torch.logsumexp(-0.5 * (z**2).sum(-1), -1) - math.log(len(data)) \
         - 6 * math.log(0.3) - 3 * math.log(2 * math.pi)
     torch.testing.assert_close(lp[0], ref.mean())
+
+
+def test_window_density_gradient_is_analytic_with_parents_progress_and_chunks():
+    """The soft term's gradient, put back onto the table chunk by chunk in the forward pass,
+    is the true one: two bands, a DOF conditioned on another, the phase progress, two phases,
+    chunks of fewer rows than a phase has, some frames not scored."""
+    g = torch.Generator().manual_seed(3)
+    bands = torch.randn(2, 50, 3, dtype=torch.float64, generator=g)  # (K, T, D)
+    labels = np.repeat([0, 1], 25)
+    sigma = torch.full((2, 3), 0.4, dtype=torch.float64)
+    dens = WindowDensity.build([bands], [labels], torch.tensor([1, 2]),
+                               torch.tensor([[0, -1], [1, 0]]), 2, sigma, [0, 1], 0.3,
+                               typical_durations={0: 25.0, 1: 25.0}, dtype=torch.float64)
+    x = torch.randn(2, 2, 30, 3, dtype=torch.float64, generator=g, requires_grad=True)
+    slot = torch.as_tensor(np.repeat([[0, 1], [1, 0]], 15, axis=1))
+    progress = torch.rand(2, 30, dtype=torch.float64, generator=g)
+    frames = torch.rand(2, 30, generator=g) < 0.7
+    weight = torch.tensor([0.3, 1.7], dtype=torch.float64)
+
+    def f(v):
+        return dens.log_prob(v, slot, progress, frames, chunk_elements=64) * weight
+
+    assert torch.autograd.gradcheck(f, (x,))
 
 
 def test_window_density_of_a_character_does_not_depend_on_its_batch(model):

@@ -10,9 +10,10 @@ phase. Its density is a Gaussian kernel density over the data frames of the same
 the sampler's bandwidths (``sigma_scale`` × each feature's std). The log-likelihood of a whole
 take is the sum over DOFs, bands and frames; :meth:`WindowDensity.log_prob` evaluates it
 exactly (every kernel of the phase, no nearest-neighbour cut), batched over characters ×
-bands × DOFs, in cache-sized query chunks whose kernel weights give the value and the analytic
-gradient at once (only the gradient, the size of the queries, is kept for the backward pass),
-so memory stays bounded whatever the number of characters.
+bands × DOFs, in cache-sized query chunks gathered straight from the table, whose kernel
+weights give the value and the analytic gradient at once; the gradient goes back onto the
+table in the same pass (only that, the size of the table, is kept for the backward pass), so
+memory stays bounded whatever the number of characters.
 """
 
 from __future__ import annotations
@@ -202,6 +203,12 @@ class WindowDensity:
         return (sums - n_bp @ per_phase) / count.clamp(min=1.0)
 
 
+#: every kernel-sum product has at least this many query rows: below that, the CPU's matrix
+#: products take other paths (one row: a matrix-vector product; a few: a naive loop) whose
+#: rounding differs, and a character alone would not get what it gets in a batch
+_MIN_ROWS = 48
+
+
 class _WindowKernelSums(torch.autograd.Function):
     """Per character ``(B,)``: the sum over its scored rows and the ``G`` densities of
     ``log Σ_i exp(−½‖q − y_i‖²)``, the whitened queries ``q`` gathered from the table ``xs``
@@ -291,62 +298,6 @@ class _WindowKernelSums(torch.autograd.Function):
         BT, K, C = gx.shape
         g = (gx.view(-1, ctx.T, K, C) * grad.view(-1, 1, 1, 1)).view(BT, K, C)
         return g, None, None, None, None, None, None
-
-
-#: every kernel-sum product has at least this many query rows: below that, the CPU's matrix
-#: products take other paths (one row: a matrix-vector product; a few: a naive loop) whose
-#: rounding differs, and a character alone would not get what it gets in a batch
-_MIN_ROWS = 48
-
-
-class _LogSumKernels(torch.autograd.Function):
-    """``log Σ_i exp(−½‖q − y_i‖²)`` for whitened queries ``(G, Q, F)`` and data ``(G, M, F)``
-    → ``(G, Q)``, with the analytic gradient ``Σ_i p_i y_i − q`` (``p`` the kernels'
-    softmax), in chunks of ``step`` queries.
-
-    The kernel weights of a chunk are made once, in the forward pass, and give the value and
-    the gradient together; only the gradient ``(G, Q, F)`` is kept for the backward pass, so
-    memory is one chunk's weights ``(G, step, M)`` at a time, and a chunk small enough to stay
-    in the CPU's cache makes the passes over its weights several times faster."""
-
-    @staticmethod
-    def forward(ctx, q: torch.Tensor, data: torch.Tensor, half: torch.Tensor,
-                step: int = 2**16) -> torch.Tensor:
-        want_grad = ctx.needs_input_grad[0]
-        # q·y − ½‖y‖² as one product: q gets a column of −1, the data their ½‖y‖²
-        data_aug = torch.cat([data, half.unsqueeze(-1)], dim=-1).transpose(1, 2)
-        values, grads = [], []
-        for qc in _padded_chunks(q, step):
-            qa = torch.cat([qc, qc.new_full((*qc.shape[:2], 1), -1.0)], dim=-1)
-            w = torch.bmm(qa, data_aug)  # (G, n, M)
-            top = w.amax(dim=-1)
-            # weights below e^-80 of the largest are raised to e^-80: exp stays off the CPU's
-            # very slow denormal path; a sum changes by less than M·e^-80
-            w.sub_(top.unsqueeze(-1)).clamp_(min=-80.0).exp_()
-            total = w.sum(-1)
-            values.append(top + torch.log(total) - 0.5 * (qc * qc).sum(-1))
-            if want_grad:
-                grads.append(torch.bmm(w, data) / total.unsqueeze(-1) - qc)
-        n = q.shape[1]
-        if want_grad:
-            ctx.save_for_backward(torch.cat(grads, dim=1)[:, :n])
-        return torch.cat(values, dim=1)[:, :n]
-
-    @staticmethod
-    def backward(ctx, grad: torch.Tensor):
-        (g,) = ctx.saved_tensors
-        return g * grad.unsqueeze(-1), None, None, None
-
-
-def _padded_chunks(q: torch.Tensor, step: int) -> list[torch.Tensor]:
-    """``q`` ``(G, Q, F)`` in chunks of ``step`` rows (at least :data:`_MIN_ROWS`), the last
-    padded with zero rows to at least :data:`_MIN_ROWS` (see there)."""
-    chunks = list(q.split(max(step, _MIN_ROWS), dim=1))
-    last = chunks[-1]
-    if last.shape[1] < _MIN_ROWS:
-        pad = last.new_zeros(last.shape[0], _MIN_ROWS - last.shape[1], last.shape[2])
-        chunks[-1] = torch.cat([last, pad], dim=1)
-    return chunks
 
 
 def _features(bands: torch.Tensor, dofs: torch.Tensor, parents: torch.Tensor, W: int,
