@@ -151,3 +151,32 @@ def test_limb_points_and_their_written_out_gradient_match_autograd(m, seed):
 
     for a, b in zip(run(by_autograd), run(written), strict=True):
         np.testing.assert_allclose(b.numpy(), a.numpy(), rtol=1e-7, atol=1e-9)
+
+
+def test_limb_points_fall_back_on_repeated_axes_and_read_a_table_of_constants():
+    """A joint turning ``Z X Z`` (repeated axis) goes through autograd's FK and gives what
+    ``limb_kinematics`` gives; a take with no moving DOF still has a root path."""
+    from torchtexture.motion.limbs import Limbs, limb_kinematics, limb_points
+
+    six = ("Xposition", "Yposition", "Zposition", "Zrotation", "Xrotation", "Yrotation")
+    skel = Skeleton(("root", "a", "a_End"), (-1, 0, 1),
+                    np.array([[0.0, 0.0, 0.0], [0.0, 0.4, 0.0], [0.0, 0.3, 0.1]]),
+                    (six, ("Zrotation", "Xrotation", "Zrotation"), ()), (False, False, True))
+    rng = np.random.default_rng(0)
+    values = rng.uniform(-60, 60, (5, skel.num_channels))
+    values[:, :3] = rng.uniform(-0.5, 0.5, (5, 3))
+    m = Motion(skel, values, fps=30.0, scale=1.0)
+    spec = FeatureSpec.from_motions([m])
+    table = torch.as_tensor(spec.encode(m)[0]).requires_grad_(True)
+    limbs = Limbs.of(spec, [1])
+    local = torch.tensor([[0.0, 0.0, 0.0], [0.1, 0.2, 0.3]], dtype=torch.float64)
+    pts = limb_points(spec, limbs, table, m.fps, [0, 1], local)
+    pos, rot = limb_kinematics(spec, limbs, table, m.fps)
+    want = pos[..., [0, 1], :] + (rot[..., [0, 1], :, :] @ local[..., None])[..., 0]
+    torch.testing.assert_close(pts, want)
+    still = Motion(skel, np.repeat(values[:1], 4, axis=0), fps=30.0, scale=1.0)
+    spec0 = FeatureSpec.from_motions([still])
+    table0 = torch.as_tensor(spec0.encode(still)[0])
+    assert table0.shape[-1] == 0
+    root, heading = spec0.root_path(table0, 30.0)
+    np.testing.assert_allclose(root[:, 1].numpy(), spec0.constants[0])

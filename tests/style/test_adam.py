@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from torchtexture.style.adam import RowAdam
+from torchtexture.style.adam import RowAdam, fused_adam_available
 
 
 def _loss(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
@@ -16,8 +16,8 @@ def _loss(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
 def test_row_adam_is_torch_adam_bit_for_bit(fused):
     """Unfused, RowAdam is torch's Adam on the same tensors; fused, it is torch's fused Adam
     with every character's row a tensor of its own."""
-    if fused and not hasattr(torch, "_fused_adam_"):
-        pytest.skip("this PyTorch has no fused Adam")
+    if fused and not fused_adam_available(torch.zeros(1)):
+        pytest.skip("this PyTorch has no fused Adam on the CPU (before 2.4)")
     g = torch.Generator().manual_seed(0)
     start = [torch.randn(3, 5, generator=g), torch.randn(3, 2, generator=g)]
     ours = [t.clone().requires_grad_(True) for t in start]

@@ -112,8 +112,11 @@ class FeatureSpec:
         """``full(table)[..., columns]`` ``(..., T, C)`` without building every DOF (a column
         ``-1`` is zero): one gather from the table, the constant columns filled in."""
         where = {f: i for i, f in enumerate(self.modelled)}
-        idx = [where.get(c, 0) for c in columns]
-        out = table.index_select(-1, torch.as_tensor(idx, dtype=torch.int64))
+        if table.shape[-1] == 0:  # nothing modelled: every column is a constant
+            out = table.new_zeros(*table.shape[:-1], len(columns))
+        else:
+            idx = [where.get(c, 0) for c in columns]
+            out = table.index_select(-1, torch.as_tensor(idx, dtype=torch.int64))
         fixed: dict[float, list[int]] = {}
         for k, c in enumerate(columns):
             if c not in where:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import torch
+from torch.autograd.function import once_differentiable
 
 from .features import FeatureSpec, RootStart
 from .skeleton import axis_rotation_y, euler_to_matrix, forward_kinematics
@@ -171,6 +172,8 @@ class _PointChain:
         depth: list[int] = []
         for p in limbs.parents:
             depth.append(0 if p < 0 else depth[p] + 1)
+        if depth != sorted(depth):
+            raise ValueError("the limbs must be in level order (as Limbs.of makes them)")
         levels, start = [], 0
         for d in range(max(depth) + 1):
             n = depth.count(d)
@@ -251,6 +254,7 @@ class _PointKinematics(torch.autograd.Function):
         return pts
 
     @staticmethod
+    @once_differentiable
     def backward(ctx, g: torch.Tensor):
         angles, head, pos, wrot, pts = ctx.saved_tensors
         chain: _PointChain = ctx.chain
@@ -297,7 +301,8 @@ def limb_points(spec: FeatureSpec, limbs: Limbs, table: torch.Tensor, fps: float
     operations), with the arguments of :func:`limb_kinematics`; its gradient is written out
     (:class:`_PointKinematics`: 3-vector torques instead of the 3 × 3 products autograd would
     run backwards), which makes a refinement step's kinematics about twice as fast. Joints
-    whose rotation channels repeat an axis fall back to autograd.
+    whose rotation channels repeat an axis, and limbs not in level order, fall back to
+    autograd; ``local`` gets no gradient; the gradient is not differentiable again.
     """
     skel = spec.skeleton
     root_pos, heading = _root_placement(spec, table, fps, start, root_offset, start_pose,
@@ -309,7 +314,11 @@ def limb_points(spec: FeatureSpec, limbs: Limbs, table: torch.Tensor, fps: float
         order = limbs.orders[k] if limbs.rot_cols[k] else ""
         orders.append(order + "".join(a for a in "ZYX" if a not in order))
     local = torch.as_tensor(local, dtype=table.dtype)
-    if any(len(set(o)) != 3 for o in orders):
+    depth: list[int] = []
+    for p in limbs.parents:
+        depth.append(0 if p < 0 else depth[p] + 1)
+    repeated = any(len(o) != 3 or len(set(o)) != 3 for o in orders)
+    if repeated or depth != sorted(depth):  # repeated axes, or limbs not in level order
         pos, rot = limb_kinematics(spec, limbs, table, fps, start, root_offset, start_pose,
                                    path_table)
         idx = torch.as_tensor(list(joints), dtype=torch.int64)

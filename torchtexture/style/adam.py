@@ -2,8 +2,9 @@
 
 The update is Kingma & Ba's, step for step as :class:`torch.optim.Adam` computes it with
 ``fused=True`` (PyTorch's one-pass kernel, ``torch._fused_adam_``: one read and write of
-every tensor instead of seven; same results, tested). Where that kernel is missing (older
-PyTorch) the step runs as the seven operations of the unfused Adam. It is written here
+every tensor instead of seven; same results, tested). Where that kernel has no CPU version
+(PyTorch before 2.4: :func:`fused_adam_available` tries it once per optimiser) the step runs
+as the seven operations of the unfused Adam. It is written here
 because the first call of PyTorch's optimisers imports its compiler stack (about 1 s per
 process, as long as a one-character refinement), and refinement needs one thing more: a
 character that has stopped keeps its values exactly, while the others go on
@@ -16,6 +17,21 @@ import math
 from collections.abc import Sequence
 
 import torch
+
+
+def fused_adam_available(like: torch.Tensor) -> bool:
+    """Whether ``torch._fused_adam_`` runs on tensors of ``like``'s dtype and device (one
+    step on a one-element tensor)."""
+    if not hasattr(torch, "_fused_adam_"):
+        return False
+    p, g, m, v = (torch.zeros(1, dtype=like.dtype, device=like.device) for _ in range(4))
+    try:
+        torch._fused_adam_([p], [g], [m], [v], [], [torch.tensor(1.0)], lr=0.1, beta1=0.9,
+                           beta2=0.999, weight_decay=0.0, eps=1e-8, amsgrad=False,
+                           maximize=False)
+    except (RuntimeError, NotImplementedError):
+        return False
+    return True
 
 
 class RowAdam:
@@ -37,7 +53,9 @@ class RowAdam:
         self.exp_avg = [torch.zeros_like(p) for p in self.params]
         self.exp_avg_sq = [torch.zeros_like(p) for p in self.params]
         self.held: torch.Tensor | None = None  # (B,) bool, rows held still
-        self.fused = hasattr(torch, "_fused_adam_")
+        if len({(p.dtype, p.device) for p in self.params}) > 1:
+            raise ValueError("RowAdam needs every parameter of one dtype and device")
+        self.fused = bool(self.params) and fused_adam_available(self.params[0])
 
     def zero_grad(self) -> None:
         for p in self.params:
@@ -51,11 +69,8 @@ class RowAdam:
         step_size = self.lr / (1 - b1 ** self.steps)
         bias2_sqrt = math.sqrt(1 - b2 ** self.steps)
         if self.fused:
-            try:
-                self._fused_step()
-                return
-            except (RuntimeError, NotImplementedError):  # no CPU kernel in this PyTorch
-                self.fused = False
+            self._fused_step()
+            return
         held = None if self.held is None else torch.nonzero(self.held).flatten()
         grads = []
         for p in self.params:
@@ -103,4 +118,4 @@ class RowAdam:
             m[rows] = 0.0
 
 
-__all__ = ["RowAdam"]
+__all__ = ["RowAdam", "fused_adam_available"]

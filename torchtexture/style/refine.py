@@ -630,11 +630,14 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
         start_all = torch.zeros(B, T, K, D, dtype=dtype).index_copy_(-1, lower, z_low)
     z_all.append(start_all.requires_grad_(True))
     w_hard = p.hard[1]
+    # density_all scores only the DOFs this pass moves (the frozen ones' densities are a
+    # constant): its mean over them, times S/D, has the gradient of the mean over every DOF
+    soft_all = p.soft * len(prob.density_all.dofs) / D
     if p.final_iterations > 0:
         opt2 = RowAdam(z_all, lr=p.lr * 0.5, betas=p.betas, eps=p.eps)
         for i in range(p.final_iterations):
             tm = terms(prob.density_all, frames_subset())
-            per_char = (p.soft * tm["soft"] + w_hard * (tm["floor"] + tm["plant"] + tm["accel"]) +
+            per_char = (soft_all * tm["soft"] + w_hard * (tm["floor"] + tm["plant"] + tm["accel"]) +
                         p.smooth * tm["smooth"])
             opt2.zero_grad()
             per_char.sum().backward()

@@ -24,6 +24,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 import torch
+from torch.autograd.function import once_differentiable
 
 from ..analysis.phases import phase_progress
 
@@ -282,8 +283,8 @@ class _WindowKernelSums(torch.autograd.Function):
                     g_own = gq[..., :n_win].permute(2, 3, 0, 1)  # (n, 2W+1, K, S)
                     if own_slice:
                         g_win.narrow(-1, d0, S).copy_(g_own)
-                    else:
-                        g_win[..., dens.dofs] = g_own
+                    else:  # a DOF listed twice gets both gradients
+                        g_win.index_add_(-1, dens.dofs, g_own)
                     g_par = (gq[..., n_win:n_win + P] * par_mask.unsqueeze(1)).permute(2, 0, 1, 3)
                     g_win[:, W].index_add_(-1, par_cols, g_par.reshape(n, K, S * P))
                     gx.index_add_(0, at, (g_win * scale).view(n * n_win, K, C))
@@ -293,6 +294,7 @@ class _WindowKernelSums(torch.autograd.Function):
         return out
 
     @staticmethod
+    @once_differentiable
     def backward(ctx, grad: torch.Tensor):
         (gx,) = ctx.saved_tensors
         BT, K, C = gx.shape
