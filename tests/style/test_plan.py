@@ -248,3 +248,15 @@ def test_plans_of_a_style_with_uneven_steps_never_overlap(cmu_path):
         for foot in ("left", "right"):
             own = [f for f in plan.footfalls if f.foot == foot]
             assert all(a.end < b.start for a, b in zip(own, own[1:], strict=False))
+
+
+def test_a_sample_along_a_plan_keeps_to_its_path(model):
+    """Raw samples along 10-s straight and circle plans stay on the plans' paths (their
+    velocities follow the path and the drift of the integrated root is taken out: without
+    that, a 10-s straight walk wandered up to 0.5 m across)."""
+    plans = [model.plan("straight", seconds=10.0, seed=7), model.plan("circle", seconds=10.0,
+                                                                        seed=8)]
+    syn = model.synthesize(2, seconds=10, seed=3, plan=plans)
+    for m, plan in zip(syn.motions, plans, strict=True):
+        off = np.linalg.norm(m.root_positions()[:, [0, 2]] - plan.path[:, :2], axis=1)
+        assert off.max() < 0.08, off.max()

@@ -153,11 +153,14 @@ def plan_timeline(model, plans: Sequence[FootPlan]) -> tuple[torch.Tensor, torch
 
 
 def follow_paths(model, bands: torch.Tensor, plans: Sequence[FootPlan]) -> torch.Tensor:
-    """Bands whose root velocities and yaw rate follow each plan's path on average.
+    """Bands whose root velocities and yaw rate follow each plan's path.
 
     The lowest band of ``root.forward_velocity``, ``root.side_velocity`` and
     ``root.yaw_rate`` is shifted by the path's value minus the sample's own mean over a gait
-    cycle, so the sampled sway and stride rhythm stay while the walker heads along the path.
+    cycle, so the sampled sway and stride rhythm stay while the walker heads along the path;
+    then the drift left in the integrated heading and position is taken out
+    (:func:`_undrift`): 10-s straight walks wandered up to 0.5 m off their path, which the
+    refinement could not fully make up (late footfalls missed by up to 12 mm).
     """
     spec = model.spec_
     out = bands.clone()
@@ -177,7 +180,40 @@ def follow_paths(model, bands: torch.Tensor, plans: Sequence[FootPlan]) -> torch
             have = torch.as_tensor(moving_average(table[:, c].double().numpy(), cycle))
             out[b, 0, :, c] = bands[b, 0, :, c] + (torch.as_tensor(want[:, k]) - have).to(
                 bands.dtype)
+        if all(n in cols for n in ROOT_DERIVED[1:]):
+            _undrift(spec, out[b], plan.path, fps, cycle, [cols[n] for n in ROOT_DERIVED[1:]])
     return out
+
+
+
+def _undrift(spec, bands: torch.Tensor, path: np.ndarray, fps: float, cycle: int,
+             cols: list[int]) -> None:
+    """Take the drift out of a path-following sample's integrated root, in place.
+
+    Velocities matched on average still integrate to a heading and a position that wander
+    off the path (a tenth of a degree per second of yaw is 20 cm across in 10 s), which the
+    refinement's root correction then has to make up. The error of the integrated heading,
+    smoothed over a gait cycle, comes off the yaw rate, then that of the position off the
+    forward and side velocities (``bands`` ``(K, T, D)``, lowest band), so the sample's own
+    sway within a cycle stays.
+    """
+    fwd, side, yaw = cols
+    start = RootStart(float(path[0, 0]), float(path[0, 1]), math.degrees(float(path[0, 2])))
+
+    def integrated() -> tuple[np.ndarray, np.ndarray]:
+        root, heading = spec.root_path(bands.sum(0).double(), fps, start)
+        return root[:, [0, 2]].numpy(), heading.numpy()
+
+    _, heading = integrated()
+    err = moving_average(heading - path[:, 2], cycle)
+    step = np.diff(err, append=err[-1])  # per frame, rad
+    bands[0, :, yaw] -= torch.as_tensor(np.rad2deg(step) * fps, dtype=bands.dtype)
+    xz, heading = integrated()
+    err = np.stack([moving_average(xz[:, i] - path[:, i], cycle) for i in (0, 1)], axis=1)
+    d = np.diff(err, axis=0, append=err[-1:])  # per frame, m
+    sn, cs = np.sin(heading), np.cos(heading)
+    bands[0, :, fwd] -= torch.as_tensor((sn * d[:, 0] + cs * d[:, 1]) * fps, dtype=bands.dtype)
+    bands[0, :, side] -= torch.as_tensor((cs * d[:, 0] - sn * d[:, 1]) * fps, dtype=bands.dtype)
 
 
 def path_velocities(path: np.ndarray, fps: float) -> np.ndarray:
