@@ -185,7 +185,6 @@ def follow_paths(model, bands: torch.Tensor, plans: Sequence[FootPlan]) -> torch
     return out
 
 
-
 def _undrift(spec, bands: torch.Tensor, path: np.ndarray, fps: float, cycle: int,
              cols: list[int]) -> None:
     """Take the drift out of a path-following sample's integrated root, in place.
