@@ -56,7 +56,7 @@ from ..style.synthesis import data_motions
 from .gltf import SceneWriter
 from .layout import MIN_DISTANCE, CrowdError, Placement, check_layout, place
 from .plans import PLAN_KINDS, character_plans, check_plan_kind, plan_pitch, ring_radius
-from .preview import render_preview
+from .preview import frame_index, preview_times, render_preview
 from .spacing import free_lane_shift, offenders, padded_tracks, pair_min_distances
 from .summary import FIGURES, crowd_stats, summary_table, versions
 from .transform import moved
@@ -452,20 +452,17 @@ class _PreviewFrames:
     """Each walker cut down to the frames :func:`render_preview` draws of it: a shorter take
     that it draws alike, so the preview needs only those of every walker in memory.
 
-    ``render_preview(takes, png, gif, seconds=seconds, fps=fps)`` draws the still at half the
-    shortest take's duration and the GIF at ``0, 1 / fps, …``: frame
-    ``clip(round(t * take.fps))`` of each take at each instant ``t``. The cut take has the
-    same duration (so the same still's instant) and a frame rate at which that formula picks,
-    at every one of those instants, a frame holding the take's own frame; its other frames
-    are any of the take's. It has about ``duration × fps`` frames, the fewest that keep the
-    instants apart; the take itself where none fits. Instants and formula are those of
-    :mod:`torchtexture.crowd.preview` (``tests/crowd/test_export.py`` draws both ways and
-    compares the bytes)."""
+    ``render_preview(takes, png, gif, seconds=seconds, fps=fps)`` draws the instants of
+    :func:`~torchtexture.crowd.preview.preview_times` — frame
+    :func:`~torchtexture.crowd.preview.frame_index` of each take at each of them. The cut
+    take has the same duration (so the same still's instant) and a frame rate at which that
+    formula picks, at every one of those instants, a frame holding the take's own frame; its
+    other frames are any of the take's. It has about ``duration × fps`` frames, the fewest
+    that keep the instants apart; the take itself where none fits
+    (``tests/crowd/test_export.py`` draws both ways and compares the bytes)."""
 
     def __init__(self, durations: Sequence[float], seconds: float, fps: float) -> None:
-        still = 0.5 * min(durations)
-        gif = 0.0 + np.arange(max(1, round(seconds * fps))) / fps
-        self.times = np.array([still, *gif])
+        self.times = preview_times(durations, True, None, seconds, fps)
         self.cuts: dict[tuple[int, float], tuple[float, np.ndarray]] = {}
 
     def take(self, m: Motion) -> Motion:
@@ -479,7 +476,7 @@ class _PreviewFrames:
     def _cut(self, frames: int, fps: float) -> tuple[float, np.ndarray]:
         """Frame rate and source frame of each frame of the cut take of ``frames`` at
         ``fps``; ``(fps, arange(frames))`` when no shorter take fits."""
-        want = np.clip(np.round(self.times * fps).astype(np.int64), 0, frames - 1)
+        want = frame_index(frames, fps, self.times)
         duration = frames / fps
         for length in range(1, frames):
             f = fps * length / frames
@@ -489,7 +486,7 @@ class _PreviewFrames:
                 f = np.nextafter(f, np.inf if length / f > duration else -np.inf)
             if length / f != duration:
                 continue
-            got = np.clip(np.round(self.times * f).astype(np.int64), 0, length - 1)
+            got = frame_index(length, f, self.times)
             rows = np.minimum(np.arange(length) * frames // length, frames - 1)
             rows[got] = want
             if np.array_equal(rows[got], want):  # no frame wanted twice with two sources

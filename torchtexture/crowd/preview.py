@@ -39,7 +39,7 @@ from .._files import atomic_write
 from ..motion.motion import Motion
 from .transform import as_motions
 
-__all__ = ["render_preview"]
+__all__ = ["frame_index", "preview_times", "render_preview"]
 
 _ELEV, _AZIM = 25.0, -62.0
 _FK_FRAMES = 2048  # frames per forward-kinematics call in _sample
@@ -77,13 +77,9 @@ def render_preview(
         raise ValueError(f"time must be >= 0 seconds, got {time}")
     if not seconds > 0 or not fps > 0:
         raise ValueError(f"seconds and fps must be positive, got seconds={seconds}, fps={fps}")
-    still_t = time if time is not None else 0.5 * min(m.duration for m in motions)
-    gif_times = None
-    if path_gif is not None:
-        start = time if time is not None else 0.0
-        gif_times = start + np.arange(max(1, round(seconds * fps))) / fps
-
-    times = np.array([still_t] if gif_times is None else [still_t, *gif_times])
+    times = preview_times([m.duration for m in motions], path_gif is not None, time, seconds,
+                          fps)
+    still_t, gif_times = float(times[0]), (times[1:] if path_gif is not None else None)
     crowd = _Crowd(_sample(motions, times), [_bones(m) for m in motions],
                    [_head(m) for m in motions])
 
@@ -127,7 +123,8 @@ def _sample(motions: Sequence[Motion], times: np.ndarray) -> list[np.ndarray]:
     for members in groups.values():
         for start in range(0, len(members), per_call):
             chunk = members[start:start + per_call]
-            ch = np.concatenate([motions[i].channels[_frame_index(motions[i], times)]
+            ch = np.concatenate([motions[i].channels[frame_index(motions[i].num_frames,
+                                                                 motions[i].fps, times)]
                                  for i in chunk])  # (len(chunk) * K, C)
             pos = motions[chunk[0]].with_channels(ch).positions(torch.float32)  # Y up
             pos = np.stack([pos[..., 0], -pos[..., 2], pos[..., 1]], axis=-1)
@@ -136,9 +133,22 @@ def _sample(motions: Sequence[Motion], times: np.ndarray) -> list[np.ndarray]:
     return out
 
 
-def _frame_index(m: Motion, times: np.ndarray) -> np.ndarray:
-    """The frame of ``m`` shown at each of ``times`` (K,): ``(K,)`` int, clipped to the take."""
-    return np.clip(np.round(times * m.fps).astype(np.int64), 0, m.num_frames - 1)
+def preview_times(durations: Sequence[float], gif: bool, time: float | None = None,
+                  seconds: float = 3.0, fps: float = 10.0) -> np.ndarray:
+    """The instants (s) :func:`render_preview` draws, ``(1 + K,)``: the still's (``time``,
+    default half the shortest of ``durations``), then, with ``gif``, the animation's ``K``
+    frames from ``time`` (default 0) at ``fps`` for ``seconds``."""
+    still = time if time is not None else 0.5 * min(durations)
+    if not gif:
+        return np.array([still])
+    start = time if time is not None else 0.0
+    return np.array([still, *(start + np.arange(max(1, round(seconds * fps))) / fps)])
+
+
+def frame_index(num_frames: int, fps: float, times: np.ndarray) -> np.ndarray:
+    """The frame of a take of ``num_frames`` at ``fps`` shown at each of ``times`` (K,):
+    ``(K,)`` int, clipped to the take."""
+    return np.clip(np.round(times * fps).astype(np.int64), 0, num_frames - 1)
 
 
 def _bones(m: Motion) -> np.ndarray:
