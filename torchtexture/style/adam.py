@@ -65,12 +65,12 @@ class RowAdam:
     def step(self) -> None:
         """One update from the parameters' ``.grad`` (a missing gradient counts as zero)."""
         self.steps += 1
-        b1, b2 = self.betas
-        step_size = self.lr / (1 - b1 ** self.steps)
-        bias2_sqrt = math.sqrt(1 - b2 ** self.steps)
         if self.fused:
             self._fused_step()
             return
+        b1, b2 = self.betas
+        step_size = self.lr / (1 - b1 ** self.steps)
+        bias2_sqrt = math.sqrt(1 - b2 ** self.steps)
         held = None if self.held is None else torch.nonzero(self.held).flatten()
         grads = []
         for p in self.params:
