@@ -169,9 +169,7 @@ class _PointChain:
             b, c = a[1], a[2]
             third.append(3 - b - c)
             sign.append(1.0 if (b - c) % 3 == 1 else -1.0)
-        depth: list[int] = []
-        for p in limbs.parents:
-            depth.append(0 if p < 0 else depth[p] + 1)
+        depth = _depths(limbs.parents)
         if depth != sorted(depth):
             raise ValueError("the limbs must be in level order (as Limbs.of makes them)")
         levels, start = [], 0
@@ -192,6 +190,14 @@ class _PointChain:
                    torch.as_tensor(sign), tuple(limbs.parents), tuple(levels),
                    torch.as_tensor(joints, dtype=torch.int64), local,
                    tuple((j, torch.as_tensor(qs)) for j, qs in by_joint.items()), order)
+
+
+def _depths(parents: Sequence[int]) -> list[int]:
+    """Each joint's depth in the tree (root 0), parents listed before children."""
+    depth: list[int] = []
+    for p in parents:
+        depth.append(0 if p < 0 else depth[p] + 1)
+    return depth
 
 
 def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
@@ -314,9 +320,7 @@ def limb_points(spec: FeatureSpec, limbs: Limbs, table: torch.Tensor, fps: float
         order = limbs.orders[k] if limbs.rot_cols[k] else ""
         orders.append(order + "".join(a for a in "ZYX" if a not in order))
     local = torch.as_tensor(local, dtype=table.dtype)
-    depth: list[int] = []
-    for p in limbs.parents:
-        depth.append(0 if p < 0 else depth[p] + 1)
+    depth = _depths(limbs.parents)
     repeated = any(len(o) != 3 or len(set(o)) != 3 for o in orders)
     if repeated or depth != sorted(depth):  # repeated axes, or limbs not in level order
         pos, rot = limb_kinematics(spec, limbs, table, fps, start, root_offset, start_pose,
