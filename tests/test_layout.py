@@ -1,8 +1,8 @@
 """The import rule of the wings (DESIGN.md, issue 7), read from the source with ``ast``.
 
 Each wing imports only the wings below it; small shared top-level modules (``errors``,
-``data``, ``_signal``, ``_files``) are open to every wing and import no wing; no two modules
-import each other, directly or round a longer circle. ``torchtexture/__init__.py`` is the
+``data``, ``_signal``, ``_files``, ``_heap``) are open to every wing and import no wing; no
+two modules import each other, directly or round a longer circle. ``torchtexture/__init__.py`` is the
 public facade and may import any wing.
 """
 
@@ -25,7 +25,7 @@ ALLOWED: dict[str, frozenset[str]] = {
     "crowd": frozenset({"motion", "analysis", "style", "physics"}),
     "cli": frozenset({"motion", "analysis", "style", "physics", "crowd"}),
 }
-SHARED = frozenset({"errors", "data", "_signal", "_files"})
+SHARED = frozenset({"errors", "data", "_signal", "_files", "_heap"})
 FACADE = "__init__"
 
 

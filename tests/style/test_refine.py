@@ -112,6 +112,13 @@ def test_roughness_gradient_is_analytic():
     ref = (x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]).pow(2).mean((1, 2, 3))
     torch.testing.assert_close(_roughness(x), ref)
     assert torch.autograd.gradcheck(_roughness, (x,))
+    # column weights: the squares of column d weigh w[d], summed over columns
+    w = torch.tensor([0.5, 0.0, 2.0, 1.0], dtype=torch.float64)
+    d2 = (x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]).pow(2)
+    torch.testing.assert_close(_roughness(x, w), (d2.mean((1, 2)) * w).sum(-1))
+    assert torch.autograd.gradcheck(lambda x: _roughness(x, w), (x,))
+    y = torch.randn(2, 7, 3, dtype=torch.float64, requires_grad=True)  # no inner dimension
+    assert torch.autograd.gradcheck(lambda y: _roughness(y, w[:3]), (y,))
 
 
 def test_limb_fk_matches_full_fk_with_start_and_root_correction(model):

@@ -12,8 +12,8 @@ in the scene, the source's skeleton and channel order), ``plans/walker_###.plan.
    :class:`WalkerRecord`: index, plan, placement, refinement, check figures and root track
    (some 30 kB), no take. So memory stays flat in ``n`` once batching starts: a batch's
    synthesis is the peak, and the freed heap it leaves is handed back to the system before
-   the stages below (:func:`_give_back_free_memory`), whose memory grows with ``n`` by about
-   0.2 MB a walker (the scene's JSON part; the preview's frames and drawing).
+   the stages below (:func:`~torchtexture._heap.give_back_free_memory`), whose memory grows
+   with ``n`` by about 0.2 MB a walker (the scene's JSON part; the preview's frames and drawing).
 3. **keep apart**: every pair's root-to-root distance over time from the records' tracks; a
    character too close to another is re-placed in a free lane and re-synthesised there (a
    ``timeline`` take, re-read from its spill, moved rigidly), then checked, written and spilled
@@ -31,7 +31,6 @@ The files are those of holding every walker in memory to the end, byte for byte.
 
 from __future__ import annotations
 
-import ctypes
 import json
 import math
 import os
@@ -45,6 +44,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._heap import give_back_free_memory
 from ..motion.bvh import read_bvh, write_bvh
 from ..motion.motion import Motion
 from ..physics.checks import check
@@ -277,7 +277,7 @@ def export(source: Source | Sequence[Source], out: str | os.PathLike, n: int = 5
         }
         manifest["summary"] = summary_table(manifest)
 
-        _give_back_free_memory()
+        give_back_free_memory()
         bar.stage("scene")
         with clock("write"), SceneWriter(spill_dir=folder.spill) as scene:
             for r in records:  # one take in memory at a time
@@ -492,18 +492,6 @@ class _PreviewFrames:
             if np.array_equal(rows[got], want):  # no frame wanted twice with two sources
                 return float(f), rows
         return fps, np.arange(frames)
-
-
-def _give_back_free_memory() -> None:
-    """Hand the C heap's free pages back to the system (glibc's ``malloc_trim``; nothing
-    where there is none). The batches' synthesis leaves a few hundred MB of freed but
-    resident heap, in holes that the scene's and the preview's allocations (Python objects
-    in arenas of their own) do not reuse: they would pile up on top of it."""
-    try:
-        trim = ctypes.CDLL(None).malloc_trim
-    except (AttributeError, OSError, TypeError):
-        return
-    trim(0)
 
 
 class _Clock:

@@ -44,6 +44,7 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from .._heap import keep_freed_memory
 from ..analysis.gait import GaitStats
 from ..motion.features import FeatureSpec
 from ..motion.limbs import Limbs, limb_points
@@ -372,8 +373,10 @@ def _roughness(x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Ten
 
 
 class _Roughness(torch.autograd.Function):
-    """:func:`_roughness` with its gradient written out: one scatter of the second
-    differences instead of autograd's three zero-filled slices of ``x``."""
+    """:func:`_roughness` with its gradient written out. The tensors are as large as the
+    refinement's variables, so every pass over one counts: the second differences are made in
+    two passes, their squares summed per column in one (a norm), and the gradient — the
+    second differences' own second differences, ``Dᵀ D x`` — in four."""
 
     @staticmethod
     def forward(ctx, x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
@@ -381,15 +384,17 @@ class _Roughness(torch.autograd.Function):
             ctx.short = True
             return x.new_zeros(x.shape[0])
         ctx.short = False
-        d = x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]
-        ctx.shape = x.shape
+        d = x[:, 2:] + x[:, :-2]
+        d.sub_(x[:, 1:-1], alpha=2.0)  # (B, T-2, ..., D)
         if weight is None:
             ctx.save_for_backward(d, None)
-            return d.pow(2).flatten(1).mean(1)
+            return torch.linalg.vector_norm(d.flatten(1), dim=1).square() / d[0].numel()
         per = d[0].numel() // d.shape[-1]  # averaged over all but the last dimension
         w = weight.to(d.dtype) / per
         ctx.save_for_backward(d, w)
-        return (d.pow(2) * w).flatten(1).sum(1)
+        inner = tuple(range(1, d.dim() - 1))
+        sq = torch.linalg.vector_norm(d, dim=inner).square() if inner else d.square()  # (B, D)
+        return sq @ w
 
     @staticmethod
     def backward(ctx, grad: torch.Tensor):
@@ -397,12 +402,14 @@ class _Roughness(torch.autograd.Function):
             return None, None
         d, w = ctx.saved_tensors
         scale = (2.0 * grad).view(-1, *([1] * (d.dim() - 1)))
-        g = d * (scale / d[0].numel() if w is None else scale * w)
-        out = g.new_zeros(ctx.shape)
-        out[:, :-2] += g
-        out[:, 1:-1] -= 2 * g
-        out[:, 2:] += g
-        return out, None
+        scale = scale / d[0].numel() if w is None else scale * w
+        # Dᵀ g for the second difference D: g padded by two frames either side, then the
+        # same stencil again; out_t = g_t − 2 g_{t−1} + g_{t−2}
+        pad = [0, 0] * (d.dim() - 2) + [2, 2]
+        gp = torch.nn.functional.pad(d, pad)  # (B, T+2, ..., D)
+        out = gp[:, 2:] + gp[:, :-2]
+        out.sub_(gp[:, 1:-1], alpha=2.0)
+        return out.mul_(scale), None
 
 
 def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan],
@@ -427,7 +434,20 @@ def refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan
     Returns:
         :class:`RefineResult`; the characters are independent of each other (a character's
         result does not depend on the others in the batch).
+
+    While it runs, the C heap keeps freed memory for reuse
+    (:func:`~torchtexture._heap.keep_freed_memory`): each step frees and allocates the same
+    tensors of up to tens of MB.
     """
+    with keep_freed_memory():
+        return _refine(problem, bands, plans, phases, progress, params, generators,
+                       show_progress, log, starts)
+
+
+def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPlan],
+            phases: torch.Tensor, progress: torch.Tensor, params: RefineParams | None,
+            generators: Sequence[torch.Generator] | None, show_progress: bool,
+            log: Callable[[dict], None] | None, starts: torch.Tensor | None) -> RefineResult:
     t0 = time.perf_counter()
     p = params or RefineParams()
     B, K, T, D = bands.shape

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 import torch
@@ -66,6 +67,15 @@ class WindowDensity:
     def progress(self) -> bool:
         """Whether the last feature is the phase progress."""
         return self.progress_scale is not None
+
+    @cached_property
+    def data_aug(self) -> list[torch.Tensor]:
+        """Per phase slot ``(G, F + 1, M_p)``: the data with ``½‖data‖²`` as a last feature,
+        transposed, so that ``[q, −1] @ data_aug = q·y − ½‖y‖²`` is one product. Made once
+        per density (not once per refinement step), and contiguous: a transposed view of
+        ``M_p`` columns not a multiple of 16 takes the CPU's matrix product 1.5–3× longer."""
+        return [torch.cat([d, h.unsqueeze(-1)], dim=-1).transpose(1, 2).contiguous()
+                for d, h in zip(self.data, self.half_sq, strict=True)]
 
     @classmethod
     def build(cls, band_takes: Sequence[torch.Tensor], label_takes: Sequence[np.ndarray],
@@ -247,9 +257,8 @@ class _WindowKernelSums(torch.autograd.Function):
             if cnt == 0:
                 continue
             r_p = rows[start:start + cnt]
-            data, half = dens.data[p], dens.half_sq[p]
             # q·y − ½‖y‖² as one product: q gets a column of −1, the data their ½‖y‖²
-            data_aug = torch.cat([data, half.unsqueeze(-1)], dim=-1).transpose(1, 2)
+            data, data_aug = dens.data[p], dens.data_aug[p]
             step = max(chunk_elements // (G * data.shape[1]), _MIN_ROWS)
             for c0 in range(0, cnt, step):
                 rc = r_p[c0:c0 + step]
