@@ -2,8 +2,8 @@
 
 Each wing imports only the wings below it; small shared top-level modules (``errors``,
 ``data``, ``_signal``, ``_files``, ``_heap``) are open to every wing and import no wing; no
-two modules import each other, directly or round a longer circle. ``torchtexture/__init__.py`` is the
-public facade and may import any wing.
+two modules import each other, directly or round a longer circle.
+``torchtexture/__init__.py`` is the public facade and may import any wing.
 """
 
 from __future__ import annotations
