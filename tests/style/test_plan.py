@@ -44,8 +44,23 @@ def test_straight_plan_alternates_feet_at_the_style_step_length(model):
 def test_step_options_override_the_style(model):
     plan = model.plan("straight", steps=6, step_length=0.5, cadence=120, seed=1)
     np.testing.assert_allclose(np.diff([f.position[1] for f in plan.footfalls]), 0.5)
-    starts = np.diff([f.start for f in plan.footfalls])
-    assert np.all(np.abs(starts - 15) <= 1)  # 120 steps/min at 30 fps: 15 frames a step
+    starts = [f.start for f in plan.footfalls]
+    # the walker is mid-stride at frame 0: the first footfall is down, the second strikes
+    # after the 0.3-s lead-in, then a step every 15 frames (120 steps/min at 30 fps)
+    assert starts[:2] == [0, 9]
+    assert np.all(np.abs(np.diff(starts[1:]) - 15) <= 1)
+
+
+def test_a_walking_plan_has_a_foot_down_on_every_frame(model):
+    """Mid-stride from frame 0, and every footfall lasts until the other foot strikes: the
+    plan itself puts no frame in flight (a walk has none)."""
+    for kind, kw in (("straight", {}), ("circle", {"radius": 3.0}), ("in-place", {})):
+        for seed in range(5):
+            plan = model.plan(kind, steps=12, seed=seed, **kw)
+            down = np.zeros(plan.frames, dtype=bool)
+            for f in plan.footfalls:
+                down[f.start:f.end] = True
+            assert down.all(), (kind, seed, np.flatnonzero(~down))
 
 
 def test_circle_plan_keeps_its_radius(model):

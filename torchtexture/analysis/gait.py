@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 import torch
 
+from .._signal import moving_average
 from ..motion.soles import flat_foot, sole
 from .phases import (
     BOTH_FLAT,
@@ -60,6 +61,11 @@ class GaitStats:
             to land and leave; shorter (or empty) where the takes have no footfall with that
             many frames before (after) it; the frames are the takes' (``fps``).
         fps: the frame rate those frames are at.
+        root_offset: ``(along, across)`` where the root is at a heel strike, relative to the
+            mid-point of the striking foot and the other foot's footfall before it, along the
+            walking direction and across it (the plans' lateral axis: +X when walking along
+            +Z), metres — walkers' hips are a few cm past that mid-point when the heel
+            strikes.
     """
 
     step_length: float
@@ -78,6 +84,7 @@ class GaitStats:
     landing_reach: tuple[float, ...] = ()
     liftoff_reach: tuple[float, ...] = ()
     fps: float = 0.0
+    root_offset: tuple[float, float] = (0.0, 0.0)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -126,6 +133,7 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     contacts = list(contacts) if contacts is not None else [detect_contacts(m, feet=feet)
                                                               for m in motions]
     lengths, widths, times, stances, flats, overlaps, speeds = [], [], [], [], [], [], []
+    root_along, root_across = [], []
     toe_out: dict[str, list[float]] = {s: [] for s in SIDES}
     skel = motions[0].skeleton
     fd = contacts[0].feet
@@ -161,11 +169,18 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
                 for t, q in zip(range(e0, s1), prog, strict=True):
                     swing[min(SWING_BINS - 1, int(q * SWING_BINS))].append(float(low[t]))
         root = pos[:, 0, [0, 2]]
-        vel = np.gradient(root, axis=0) * m.fps
+        vel = np.gradient(root, axis=0) * m.fps if len(root) > 1 else np.zeros_like(root)
         speed = np.linalg.norm(vel, axis=1)
         if len(speed):
             speeds.append(float(np.mean(speed)))
-        heading = np.arctan2(vel[:, 0], vel[:, 1])
+        # the walking direction: the root's velocity averaged over a stride (two steps), so
+        # the pelvis' sway does not turn it from side to side — the sway turns the
+        # instantaneous velocity by a few degrees towards the stance foot, which read the
+        # step width 2-3 cm narrow (a 0.7-m step × 0.035 rad) and the feet's toe-out askew
+        starts = sorted(st.start for st in c.steps)
+        stride = 2 * float(np.median(np.diff(starts))) if len(starts) > 1 else 0.0
+        win = max(1, int(round(stride)))
+        heading = np.arctan2(moving_average(vel[:, 0], win), moving_average(vel[:, 1], win))
         moving = speed > 0.2
         steps = c.steps
         for a, b in zip(steps[:-1], steps[1:], strict=True):
@@ -182,6 +197,11 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
             widths.append(float(abs(across)))
             if a.start > 0:
                 times.append((b.start - a.start) / m.fps)
+            if moving[b.start]:
+                hb = heading[b.start]
+                r = root[b.start] - 0.5 * (a.position + b.position)[[0, 2]]
+                root_along.append(float(r[0] * np.sin(hb) + r[1] * np.cos(hb)))
+                root_across.append(float(r[0] * np.cos(hb) - r[1] * np.sin(hb)))
         for st in steps:
             f = fd[st.foot]
             heel = c.heel[st.foot][st.start:st.end]
@@ -206,7 +226,8 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
         {s: _mean_std(toe_out[s], 0.0)[0] for s in SIDES}, _mean_std(overlaps, 0.0)[0],
         _mean_std(speeds, 0.0)[0], float(max(legs)),
         tuple(float(np.percentile(v, SWING_PERCENTILE)) if v else 0.0 for v in swing),
-        _medians(landing), _medians(liftoff), _one_rate(motions))
+        _medians(landing), _medians(liftoff), _one_rate(motions),
+        (_mean_std(root_along, 0.0)[0], _mean_std(root_across, 0.0)[0]))
 
 
 def _one_rate(motions: Sequence) -> float:

@@ -435,7 +435,11 @@ class FootPlan:
             first: the foot of the first footfall.
             left_sign: +1 when the left foot is on the path's +lateral side.
             seed: seed of the per-step draws.
-            lead_in: seconds before the first heel strike (the walker is already walking).
+            lead_in: seconds from the start to the second footfall's heel strike. The walker
+                is already walking: the first footfall struck one step time before that and
+                is down at frame 0 (its start clipped there), so no frame is without a foot
+                down; and each footfall lasts at least until the next one strikes (rounding
+                leaves no one-frame flights).
         """
         if not isinstance(steps, int) or steps < 1:
             raise PlanError(f"a plan needs at least one step, got steps={steps!r}")
@@ -462,31 +466,42 @@ class FootPlan:
                       0.7 * stats.step_time, 1.3 * stats.step_time))
         s_along = np.concatenate([[0.0], np.cumsum(L[1:])])
         x, z, heading, lat = path_fn(s_along)
-        t_strike = lead_in + np.concatenate([[0.0], np.cumsum(dt[1:])])
+        # the first footfall struck one step before the lead-in ends: it is down at frame 0
+        t_strike = lead_in - dt[0] + np.concatenate([[0.0], np.cumsum(dt[1:])])
         stance = stats.stance * dt
-        frames = int(math.ceil((t_strike[-1] + stance[-1]) * fps))
+        strike = np.maximum(0, np.round(t_strike * fps).astype(int))
+        frames = max(int(round((t_strike[-1] + stance[-1]) * fps)), int(strike[-1]) + 2)
         ffs = []
         for k in range(steps):
             foot = first if k % 2 == 0 else ("left" if first == "right" else "right")
             side = 0.5 * W[k] * (left_sign if foot == "left" else -left_sign)
             pos = np.array([x[k], z[k]]) + side * lat[k]
             turn = math.radians(stats.toe_out[foot]) * (1 if foot == "left" else -1)
-            start = int(round(t_strike[k] * fps))
-            end = min(frames, max(start + 2, int(round((t_strike[k] + stance[k]) * fps))))
+            start = int(strike[k])
+            end = int(round((t_strike[k] + stance[k]) * fps))
+            if k + 1 < steps:  # down until the other foot strikes: no frame in flight
+                end = max(end, int(strike[k + 1]))
+            end = min(frames, max(start + 2, end))
             if k + 2 < steps:  # the same foot's next strike: leave it at least 2 frames of swing
-                end = max(start + 1, min(end, int(round(t_strike[k + 2] * fps)) - 2))
-            heel_off = start + int(round(stats.flat_fraction * (end - start)))
+                end = max(start + 1, min(end, int(strike[k + 2]) - 2))
+            # the heel lifts where it would have in the whole footfall (a clipped first one
+            # may be on its toe from frame 0)
+            heel_off = int(round((t_strike[k] + stats.flat_fraction * stance[k]) * fps))
+            heel_off = min(max(heel_off, start), end)
             ffs.append(Footfall(foot, start, heel_off, end, pos, float(heading[k] + turn)))
-        # the root passes over the mid-point of consecutive footfalls at the later strike
+        # at a strike the root is where the style's is: just past the mid-point of the two
+        # feet (GaitStats.root_offset; the first footfall's predecessor, before frame 0, was
+        # L[0] behind it)
         t = np.arange(frames) / fps
-        at_strike = s_along - 0.5 * np.concatenate([[0.0], L[1:]])
+        ahead, across = stats.root_offset
+        at_strike = s_along - 0.5 * L + ahead
         s_root = np.interp(t, t_strike, at_strike)
         speed = (at_strike[-1] - at_strike[0]) / max(t_strike[-1] - t_strike[0], 1e-9) \
             if steps > 1 else 0.0
         s_root = np.where(t < t_strike[0], at_strike[0] - speed * (t_strike[0] - t), s_root)
         s_root = np.where(t > t_strike[-1], at_strike[-1] + speed * (t - t_strike[-1]), s_root)
-        px, pz, ph, _ = path_fn(s_root)
-        path = np.stack([px, pz, ph], axis=1)
+        px, pz, ph, lat_root = path_fn(s_root)
+        path = np.stack([px + across * lat_root[:, 0], pz + across * lat_root[:, 1], ph], axis=1)
         return cls(tuple(ffs), frames, fps, floor, path, name)
 
     @classmethod

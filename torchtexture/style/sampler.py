@@ -13,7 +13,9 @@ kernel evaluation over (characters × bands × DOFs), so the sequential loop is
 ``frames × levels``, not ``frames × DOFs``.
 
 At the first frame only data frames at the start of that phase are used and no past values
-(the paper's 1-D start density); frames 1..N-1 use the 1..N-1 past values available.
+(the paper's 1-D start density) — unless the timeline begins mid-phase (a plan's walker is
+mid-stride at frame 0), when all of the phase's frames are, conditioned on the progress;
+frames 1..N-1 use the 1..N-1 past values available.
 """
 
 from __future__ import annotations
@@ -297,13 +299,28 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
     if timeline_progress is None:
         timeline_progress = torch.as_tensor(np.stack([phase_progress(r) for r in phases.numpy()]))
     prog = timeline_progress.to(dtype)  # (B, T)
+    # a timeline that begins mid-phase (a plan's walker is mid-stride at frame 0: its first
+    # run is cut, so it starts further through than half a frame of its length) draws its
+    # first frame from all of the phase's frames, conditioned on that progress, not from the
+    # frames that begin the phase
+    same = torch.cumprod((ph == ph[:, :1]).to(torch.int64), dim=1)
+    mid = prog[:, 0] > 0.5 / same.sum(1).to(dtype) + 1e-6  # (B,)
     hist = torch.zeros(T, B, K, D, dtype=dtype)
     own = None if isinstance(generator, torch.Generator) else _own_draws(tables, T, generator)
     for t in tqdm(range(T), desc="sampling", unit="frame", disable=not progress, leave=False):
         n_av = min(t, N)
         cur = hist[t]  # (B, K, D)
         past = hist[max(0, t - N): t].flip(0)  # (n_av, B, K, D), most recent first
-        groups = [(p, torch.nonzero(ph[:, t] == p).flatten()) for p in torch.unique(ph[:, t])]
+        groups = []  # (phase slot, characters, from the start density)
+        for p in torch.unique(ph[:, t]):
+            bsel = torch.nonzero(ph[:, t] == p).flatten()
+            if t > 0:
+                groups.append((p, bsel, False))
+                continue
+            for from_start in (True, False):
+                part = bsel[mid[bsel] != from_start]
+                if len(part):
+                    groups.append((p, part, from_start))
         for li, lt in enumerate(tables.levels):
             dofs, par = lt.level.dofs, lt.level.parents
             S, P = par.shape
@@ -319,8 +336,8 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
             # every phase group's values first, then the level's DOFs written once (no group
             # reads them: they condition only later levels)
             new = cur.new_empty(B, K, S)
-            for p, bsel in groups:
-                if t == 0:
+            for p, bsel, from_start in groups:
+                if from_start:
                     data, bias, offset = lt.start_data_w[p], lt.start_bias[p], lt.start_offset[p]
                 else:
                     data, bias, offset = lt.data_w[p][n_av], lt.bias[p][n_av], lt.offset[p][n_av]
