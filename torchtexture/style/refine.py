@@ -72,7 +72,12 @@ class RefineParams:
         ramp: fraction of ``iterations`` over which the hard weight grows.
         soft_frames: fraction of frames the soft term scores per step (a fresh random subset
             each step; 1.0 scores all).
-        sole_lift: planted sole points stand this high above the floor.
+        sole_lift: planted sole points stand this high above the floor. 5 mm: the takes'
+            own planted feet stand a few mm above their floor (the CMU walks' lowest sole
+            point with the heel down: median 7.5 mm above ``y = 0``; float 6.4 mm in
+            ``check``), and pinning them lower stretches the stance leg — at 1 mm the knee
+            stood 9° straighter than the takes' in stance along straight plans (Figure 4
+            1.035 against 1.026 at 5 mm).
         approach_height: a free foot's lowest point on the frames next to its footfalls.
         clearance, clearance_frames: a free foot further than ``clearance_frames`` from its
             footfalls stays this high.
@@ -109,7 +114,7 @@ class RefineParams:
     smooth: float = 1.0
     path: float = 1.0
     soft_frames: float = 0.15
-    sole_lift: float = 0.001
+    sole_lift: float = 0.005
     approach_height: float = 0.008
     clearance: float = 0.015
     clearance_frames: int = 3
