@@ -12,7 +12,7 @@ runs, and restores glibc's static defaults (then trims) when it ends.
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 _M_TRIM_THRESHOLD = -1
@@ -26,7 +26,7 @@ _MMAP_THRESHOLD_MAX = 32 * 1024 * 1024
 _KEEP_ALL = 2**31 - 1
 
 
-def _libc_function(name: str):
+def _libc_function(name: str) -> Callable[..., int] | None:
     try:
         return getattr(ctypes.CDLL(None), name)
     except (AttributeError, OSError, TypeError):

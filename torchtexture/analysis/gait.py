@@ -61,11 +61,12 @@ class GaitStats:
             to land and leave; shorter (or empty) where the takes have no footfall with that
             many frames before (after) it; the frames are the takes' (``fps``).
         fps: the frame rate those frames are at.
-        root_offset: ``(along, across)`` where the root is at a heel strike, relative to the
-            mid-point of the striking foot and the other foot's footfall before it, along the
-            walking direction and across it (the plans' lateral axis: +X when walking along
-            +Z), metres — walkers' hips are a few cm past that mid-point when the heel
-            strikes.
+        root_at_strike: ``(along, across)`` where the root is at a heel strike, relative to
+            the mid-point of the striking foot and the other foot's footfall before it, along
+            the walking direction and across it (the plans' lateral axis ``(cos h, −sin h)``
+            for heading ``h``: +X when walking along +Z), metres — the mean of the two feet's
+            means (the pelvis sways over the trailing foot, so each foot's sign differs);
+            walkers' hips are a few cm past that mid-point when the heel strikes.
     """
 
     step_length: float
@@ -84,7 +85,7 @@ class GaitStats:
     landing_reach: tuple[float, ...] = ()
     liftoff_reach: tuple[float, ...] = ()
     fps: float = 0.0
-    root_offset: tuple[float, float] = (0.0, 0.0)
+    root_at_strike: tuple[float, float] = (0.0, 0.0)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -133,7 +134,8 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     contacts = list(contacts) if contacts is not None else [detect_contacts(m, feet=feet)
                                                               for m in motions]
     lengths, widths, times, stances, flats, overlaps, speeds = [], [], [], [], [], [], []
-    root_along, root_across = [], []
+    root_along: dict[str, list[float]] = {s: [] for s in SIDES}
+    root_across: dict[str, list[float]] = {s: [] for s in SIDES}
     toe_out: dict[str, list[float]] = {s: [] for s in SIDES}
     skel = motions[0].skeleton
     fd = contacts[0].feet
@@ -200,8 +202,8 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
             if moving[b.start]:
                 hb = heading[b.start]
                 r = root[b.start] - 0.5 * (a.position + b.position)[[0, 2]]
-                root_along.append(float(r[0] * np.sin(hb) + r[1] * np.cos(hb)))
-                root_across.append(float(r[0] * np.cos(hb) - r[1] * np.sin(hb)))
+                root_along[b.foot].append(float(r[0] * np.sin(hb) + r[1] * np.cos(hb)))
+                root_across[b.foot].append(float(r[0] * np.cos(hb) - r[1] * np.sin(hb)))
         for st in steps:
             f = fd[st.foot]
             heel = c.heel[st.foot][st.start:st.end]
@@ -227,7 +229,13 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
         _mean_std(speeds, 0.0)[0], float(max(legs)),
         tuple(float(np.percentile(v, SWING_PERCENTILE)) if v else 0.0 for v in swing),
         _medians(landing), _medians(liftoff), _one_rate(motions),
-        (_mean_std(root_along, 0.0)[0], _mean_std(root_across, 0.0)[0]))
+        (_per_foot_mean(root_along), _per_foot_mean(root_across)))
+
+
+def _per_foot_mean(per_foot: Mapping[str, Sequence[float]]) -> float:
+    """Mean of the feet's own means (feet with no value left out; 0 with none)."""
+    means = [_mean_std(v, np.nan)[0] for v in per_foot.values() if len(v)]
+    return float(np.mean(means)) if means else 0.0
 
 
 def _one_rate(motions: Sequence) -> float:

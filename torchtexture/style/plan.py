@@ -436,10 +436,10 @@ class FootPlan:
             left_sign: +1 when the left foot is on the path's +lateral side.
             seed: seed of the per-step draws.
             lead_in: seconds from the start to the second footfall's heel strike. The walker
-                is already walking: the first footfall struck one step time before that and
-                is down at frame 0 (its start clipped there), so no frame is without a foot
-                down; and each footfall lasts at least until the next one strikes (rounding
-                leaves no one-frame flights).
+                is already walking: the first footfall struck one step time before that and,
+                while ``lead_in`` is shorter than a step, is down at frame 0 (its start clipped
+                there), so no frame is without a foot down; and each footfall lasts at least
+                until the next one strikes (rounding leaves no one-frame flights).
         """
         if not isinstance(steps, int) or steps < 1:
             raise PlanError(f"a plan needs at least one step, got steps={steps!r}")
@@ -449,6 +449,8 @@ class FootPlan:
                                                                        or v > 0)):
                 raise PlanError(f"{what} must be a finite non-negative number (cadence > 0), "
                                 f"got {v}")
+        if not (math.isfinite(lead_in) and lead_in >= 0):
+            raise PlanError(f"lead_in must be a finite number of seconds ≥ 0, got {lead_in}")
         g = torch.Generator().manual_seed(int(seed))
 
         def draw(mean: float, std: float, n: int) -> np.ndarray:
@@ -466,8 +468,10 @@ class FootPlan:
                       0.7 * stats.step_time, 1.3 * stats.step_time))
         s_along = np.concatenate([[0.0], np.cumsum(L[1:])])
         x, z, heading, lat = path_fn(s_along)
-        # the first footfall struck one step before the lead-in ends: it is down at frame 0
-        t_strike = lead_in - dt[0] + np.concatenate([[0.0], np.cumsum(dt[1:])])
+        # the first footfall struck one step before the second's strike at lead_in: it is down
+        # at frame 0 (as long as lead_in is under a step)
+        first_step = dt[1] if steps > 1 else dt[0]
+        t_strike = lead_in - first_step + np.concatenate([[0.0], np.cumsum(dt[1:])])
         stance = stats.stance * dt
         strike = np.maximum(0, np.round(t_strike * fps).astype(int))
         frames = max(int(round((t_strike[-1] + stance[-1]) * fps)), int(strike[-1]) + 2)
@@ -490,10 +494,12 @@ class FootPlan:
             heel_off = min(max(heel_off, start), end)
             ffs.append(Footfall(foot, start, heel_off, end, pos, float(heading[k] + turn)))
         # at a strike the root is where the style's is: just past the mid-point of the two
-        # feet (GaitStats.root_offset; the first footfall's predecessor, before frame 0, was
-        # L[0] behind it)
+        # feet (GaitStats.root_at_strike, its lead in proportion to the step: steps on the
+        # spot keep the hips over the feet; the first footfall's predecessor, before frame 0,
+        # was L[0] behind it)
         t = np.arange(frames) / fps
-        ahead, across = stats.root_offset
+        ahead, across = stats.root_at_strike
+        ahead = ahead * L / max(stats.step_length, 1e-6)
         at_strike = s_along - 0.5 * L + ahead
         s_root = np.interp(t, t_strike, at_strike)
         speed = (at_strike[-1] - at_strike[0]) / max(t_strike[-1] - t_strike[0], 1e-9) \

@@ -14,7 +14,8 @@ kernel evaluation over (characters × bands × DOFs), so the sequential loop is
 
 At the first frame only data frames at the start of that phase are used and no past values
 (the paper's 1-D start density) — unless the timeline begins mid-phase (a plan's walker is
-mid-stride at frame 0), when all of the phase's frames are, conditioned on the progress;
+mid-stride at frame 0), when all of the phase's frames are (conditioned on the progress
+when the densities use it);
 frames 1..N-1 use the 1..N-1 past values available.
 """
 
