@@ -12,8 +12,9 @@ from torchtexture._heap import keep_freed_memory
 
 # in a fresh interpreter (a process that has run other work may hold free heap that serves a
 # large block anyway): page faults of allocating, touching and freeing a 40-MB tensor — over
-# glibc's largest mmap threshold (32 MB) — three times before the block, four inside, three
-# after
+# glibc's largest mmap threshold (32 MB) — three times before the block and four inside. (After
+# it, a freed block may stay in the heap under the 64-MB trim threshold and serve the next one:
+# what the exit restores is not observable this way.)
 PROBE = """
 import json, resource, torch
 from torchtexture._heap import keep_freed_memory
@@ -25,8 +26,7 @@ def faults():
 plain = [faults() for _ in range(3)]
 with keep_freed_memory():
     inside = [faults() for _ in range(4)]
-after = [faults() for _ in range(3)]
-print(json.dumps({"plain": plain, "inside": inside, "after": after}))
+print(json.dumps({"plain": plain, "inside": inside}))
 """
 
 
@@ -52,7 +52,6 @@ def test_a_freed_large_tensor_is_reused_only_inside_the_block() -> None:
     # once the heap holds the block, it is reused (the first one or two may still be served
     # from fresh pages, depending on what the heap held before)
     assert min(got["inside"][1:]) < pages // 10
-    assert min(got["after"]) > pages // 2  # afterwards mapped afresh again (and handed back)
 
 
 def test_the_block_runs_and_errors_pass_through() -> None:
