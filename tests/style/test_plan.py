@@ -251,6 +251,8 @@ def test_unreachable_step_and_short_plan_are_refused(model):
         model.plan("straight", steps=0)
     with pytest.raises(PlanError, match="unknown plan"):
         model.plan("zigzag")
+    with pytest.raises(PlanError, match="lead_in must be"):
+        model.plan("straight", steps=4, lead_in=-0.2)
 
 
 def test_plans_of_a_style_with_uneven_steps_never_overlap(cmu_path):
