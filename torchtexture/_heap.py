@@ -6,7 +6,8 @@ characters × 10 s, a ``(B, T, K, D)`` float tensor is 36 MB). glibc serves bloc
 mmap threshold (at most 32 MB) from fresh pages and gives freed heap tops back at once, so
 each such tensor costs a page fault per 4 kB on first touch: about a tenth of a refinement
 step. :func:`keep_freed_memory` makes the heap keep freed blocks for reuse while a loop
-runs, and restores glibc's static defaults (then trims) when it ends.
+runs; when it ends, large blocks are mapped again, the thresholds are left where glibc's own
+moving ones end (32 MB mmap, 64 MB trim), and the free pages are handed back.
 """
 
 from __future__ import annotations

@@ -195,19 +195,6 @@ class FootGeometry:
     soles: dict[str, Sole]
     flat: dict[str, FlatFoot]
 
-    def sole_points(self, pos: torch.Tensor, rot: torch.Tensor) -> torch.Tensor:
-        """World sole points ``(..., T, 2, P, 3)`` (left, right) from limb FK outputs
-        ``(..., T, L, 3)`` and ``(..., T, L, 3, 3)``."""
-        where = {j: k for k, j in enumerate(self.limbs.joints)}
-        out = []
-        for s in SIDES:
-            so = self.soles[s]
-            idx = torch.as_tensor([where[int(j)] for j in so.joints])
-            local = torch.as_tensor(so.local, dtype=pos.dtype)
-            p = pos.index_select(-2, idx) + (rot.index_select(-3, idx) @ local[..., None])[..., 0]
-            out.append(p)
-        return torch.stack(out, dim=-3)
-
     def points(self) -> tuple[list[int], np.ndarray]:
         """The points refinement follows, for :func:`limb_points`: the root, then the left
         and the right sole points — positions in ``limbs.joints`` ``(1 + 2P,)`` and offsets
