@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from torchtexture import StyleModel
+from torchtexture.analysis.floor import sole_tracks
 from torchtexture.analysis.phases import find_feet, phase_progress
 from torchtexture.motion.features import RootStart
 from torchtexture.motion.limbs import Limbs, limb_kinematics
@@ -265,3 +266,26 @@ def test_landing_tethers_follow_the_styles_own_approach(model):
     for k in range(1, prm.landing_frames + 1):
         assert float(tg.tether_radius[0, f.start - k, side]) == pytest.approx(
             g.landing_reach[k - 1], rel=1e-6)
+        assert float(tg.tether_inner[0, f.start - k, side]) == pytest.approx(
+            prm.landing_min * g.landing_reach[k - 1], rel=1e-6)
+
+
+def test_refined_feet_come_in_to_land_as_the_styles_do(model, refined):
+    """Three and four frames before a planned strike a refined foot is no further from where
+    it lands than the takes' feet are, and not much nearer: at least ``landing_min`` of that
+    (held only as an upper bound, it crept in at 0.36–0.5 of it)."""
+    g, prm = model.gait_, FAST
+    ratios = []
+    for m, plan in zip(refined.motions, refined.plans, strict=True):
+        tracks = sole_tracks(m, model.feet)
+        for f in plan.footfalls:
+            if f.start < 5:
+                continue
+            pts = tracks[f.foot]
+            first = int(np.argmin(pts[f.start, :, 2]))
+            for k in (3, 4):
+                gap = np.linalg.norm(pts[f.start - k, first, :2] - pts[f.start, first, :2])
+                ratios.append(gap / g.landing_reach[k - 1])
+    assert len(ratios) >= 8
+    assert np.median(ratios) > prm.landing_min - 0.05, np.round(ratios, 2)
+    assert np.median(ratios) < 1.1, np.round(ratios, 2)

@@ -7,6 +7,7 @@ import pytest
 import torch
 
 from torchtexture import Motion, StyleModel, StyleModelError, read_bvh
+from torchtexture.analysis.floor import standing_floor
 from torchtexture.analysis.phases import LEFT_FLAT, RIGHT_FLAT, find_feet, label_segments
 
 
@@ -181,3 +182,46 @@ def test_a_character_does_not_depend_on_its_batch(model):
     alone = model.sample(1, seconds=2, seed=3, first_index=37)[0].channels
     np.testing.assert_array_equal(alone, takes[37].channels)
     assert not np.array_equal(takes[1].channels, one)
+
+
+def test_takes_are_put_on_their_floor_and_the_walks_stand_on_it(model, walk_35_01):
+    """``floor="auto"`` lowers each take onto the floor its feet stand on (35_01: a few mm) and
+    records by how much; the walks sampled are the ones of the take as recorded, standing that
+    much lower; a number lowers every take by that height and 0.0 takes them as recorded."""
+    as_recorded = StyleModel(floor=0.0).prepare(walk_35_01)  # 30 fps, T-pose dropped
+    f = standing_floor(as_recorded)
+    assert model.floors_ == [pytest.approx(f)] and 0.002 < f < 0.015
+    assert standing_floor(model.prepare(walk_35_01)) == pytest.approx(0.0, abs=1e-9)
+    np.testing.assert_array_equal(
+        as_recorded.channels, walk_35_01.without_reference_frame().resample(30.0).channels)
+    assert standing_floor(StyleModel(floor=0.01).prepare(walk_35_01)) == pytest.approx(f - 0.01)
+    # the same walks, standing f lower: a shift of the root's height shifts its kernels alike
+    walks = model.sample(2, seconds=6, seed=3)
+    recorded = StyleModel(bands=3, order=4, floor=0.0).fit(walk_35_01).sample(2, seconds=6,
+                                                                              seed=3)
+    y = [k for k, c in enumerate(walk_35_01.skeleton.channels)
+         if c.joint == 0 and c.kind == "position" and c.axis == 1][0]
+    for a, b in zip(walks, recorded, strict=True):
+        d = b.channels - a.channels
+        np.testing.assert_allclose(d[:, y], f, atol=1e-9)
+        assert np.abs(np.delete(d, y, axis=1)).max() < 1e-9
+    for bad in ("high", True, float("nan"), None):
+        with pytest.raises(StyleModelError, match="floor must be"):
+            StyleModel(floor=bad).fit(walk_35_01)
+
+
+def test_files_from_before_the_floor_load_as_recorded(model, tmp_path):
+    """A style model saved before ``floor`` existed was fitted on its takes as recorded, so it
+    loads with ``floor=0.0``; a saved model keeps its floors."""
+    from torchtexture.style import model as model_mod
+
+    path = model.save(tmp_path / "style.pt")
+    loaded = StyleModel.load(path)
+    assert loaded.floor == "auto" and loaded.floors_ == model.floors_
+    state = model_mod._unwrap(path, torch.load(path, weights_only=True))
+    del state["params"]["floor"], state["floors"]
+    state["version"] = 1
+    old = tmp_path / "old.pt"
+    torch.save(state, old)
+    loaded = StyleModel.load(old)
+    assert loaded.floor == 0.0 and loaded.floors_ == [0.0]

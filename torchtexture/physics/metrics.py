@@ -21,36 +21,13 @@ from collections.abc import Sequence
 import numpy as np
 
 from .._signal import moving_average
+from ..analysis.floor import estimate_floor, lowest_point_track
+
+__all__ = ["contact_pairs", "estimate_floor", "float_height", "footfall_sliding",
+           "lowest_point_track", "penetration_depth", "ratio", "reference_stride",
+           "skate_displacement", "skating"]
 
 REFERENCE_FPS = 30.0  # PhysDiff's skate is a per-frame displacement; we report it at 30 Hz
-
-
-def lowest_point_track(points: np.ndarray,
-                       stride: int = 1) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Height of the lowest of a set of body points and how that material point moves.
-
-    Args:
-        points: ``(T, K, 3)`` world positions (Z up) of ``K`` points fixed to the body (e.g.
-            the corners of a foot's boxes).
-        stride: displacement over this many frames.
-
-    Returns:
-        height ``(T,)`` of the lowest point, its index ``(T,)``, and the horizontal
-        displacement ``(T-stride,)`` of the point that is lowest at frame ``t`` from ``t`` to
-        ``t+stride``. Following one material point (not "whichever is lowest") means a foot
-        rolling from heel to toe does not look like a jump.
-    """
-    points = np.asarray(points, dtype=np.float64)
-    if points.ndim != 3 or points.shape[-1] != 3:
-        raise ValueError(f"points must be (T, K, 3), got {points.shape}")
-    if stride < 1:
-        raise ValueError(f"stride must be at least 1, got {stride}")
-    idx = np.argmin(points[..., 2], axis=1)
-    t = np.arange(points.shape[0])
-    height = points[t, idx, 2]
-    a = t[:-stride] if stride < len(t) else t[:0]
-    disp = np.linalg.norm(points[a + stride, idx[a], :2] - points[a, idx[a], :2], axis=-1)
-    return height, idx, disp
 
 
 def contact_pairs(height: np.ndarray, contact_height: float = 0.05,
@@ -122,27 +99,6 @@ def skate_displacement(displacement: np.ndarray, contact: np.ndarray) -> float:
 def reference_stride(fps: float, reference_fps: float = REFERENCE_FPS) -> int:
     """Frames between "adjacent frames" at ``reference_fps``: ``max(1, round(fps / ref))``."""
     return max(1, int(round(fps / reference_fps)))
-
-
-def estimate_floor(height: np.ndarray, speed: np.ndarray, still_speed: float = 0.1,
-                   percentile: float = 5.0) -> float:
-    """Floor height (m) under a motion: the median height of the lowest foot points while they
-    stand still.
-
-    Args:
-        height: ``(N,)`` heights of foot lowest points (frames of both feet may be pooled).
-        speed: ``(N,)`` their horizontal speeds (m/s).
-        still_speed: a point slower than this stands on the floor.
-        percentile: without any still point, this percentile of all heights.
-
-    Mocap floors are calibrated to within a few centimetres of zero; the median of planted
-    heights is where the actor stood, and ignores marker noise on either side.
-    """
-    h = np.asarray(height, dtype=np.float64)
-    if h.size == 0:
-        raise ValueError("cannot estimate the floor of an empty motion")
-    still = np.asarray(speed, dtype=np.float64) < still_speed
-    return float(np.median(h[still])) if still.any() else float(np.percentile(h, percentile))
 
 
 def footfall_sliding(centre: np.ndarray, spans: Sequence[tuple[int, int]],

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import io
+import math
 import os
 import warnings
 from collections.abc import Sequence
@@ -20,9 +21,10 @@ import torch
 
 from .._files import atomic_write
 from ..analysis.bands import DEFAULT_WAVELET, decompose, max_bands
+from ..analysis.floor import on_floor, standing_floor
 from ..analysis.gait import GaitStats
 from ..analysis.phases import PHASE_NAMES, ContactParams, detect_contacts, label_segments
-from ..errors import ContactError, StyleModelError
+from ..errors import ContactError, StyleModelError, TorchTextureError
 from ..motion.features import ROOT_DERIVED, FeatureSpec
 from ..motion.motion import Motion
 from .phase_model import PhaseModel
@@ -57,6 +59,12 @@ class StyleModel:
             kernels whose correlations follow the data's (shrunk towards the identity by
             ``shrinkage``); see the README for how they compare.
         shrinkage: weight of the identity in the full kernel's correlation.
+        floor: where each take's floor is before it is analysed. ``"auto"``: where its feet
+            stand (:func:`~torchtexture.analysis.floor.standing_floor`, what ``check --floor
+            auto`` finds; CMU normal walks 6–8 mm above their ``y = 0``, funky walks 2–3 cm),
+            so the walks sampled stand on ``y = 0`` as the actor stood on the floor, and
+            refinement pins the feet to it without stretching the legs; a number: that height
+            (metres, BVH ``y``) for every take; ``0.0`` takes them as recorded.
     """
 
     def __init__(self, bands: int = 4, order: int = 4, sigma_scale: float = 0.1,
@@ -64,7 +72,7 @@ class StyleModel:
                  wavelet: str = DEFAULT_WAVELET, feet: dict | None = None,
                  drop_reference_frame: bool = True,
                  progress_bandwidth: float | None = 0.05, kernel: str = "diagonal",
-                 shrinkage: float = 1e-3) -> None:
+                 shrinkage: float = 1e-3, floor: float | str = "auto") -> None:
         self.bands = bands
         self.order = order
         self.sigma_scale = sigma_scale
@@ -77,6 +85,7 @@ class StyleModel:
         self.progress_bandwidth = progress_bandwidth
         self.kernel = kernel
         self.shrinkage = shrinkage
+        self.floor = floor
 
     # ------------------------------------------------------------------ params
     def get_params(self) -> dict:
@@ -85,7 +94,7 @@ class StyleModel:
                 "wavelet": self.wavelet, "feet": self.feet,
                 "drop_reference_frame": self.drop_reference_frame,
                 "progress_bandwidth": self.progress_bandwidth, "kernel": self.kernel,
-                "shrinkage": self.shrinkage}
+                "shrinkage": self.shrinkage, "floor": self.floor}
 
     def _check_params(self) -> None:
         if not isinstance(self.bands, int) or self.bands < 1:
@@ -109,6 +118,11 @@ class StyleModel:
             raise StyleModelError(f"kernel must be 'full' or 'diagonal', got {self.kernel!r}")
         if not 0 < self.shrinkage <= 1:
             raise StyleModelError(f"shrinkage must be in (0, 1], got {self.shrinkage}")
+        if self.floor != "auto" and not (isinstance(self.floor, (int, float))
+                                         and not isinstance(self.floor, bool)
+                                         and math.isfinite(self.floor)):
+            raise StyleModelError("floor must be 'auto' or a height in metres, got "
+                                  f"{self.floor!r}")
 
     @property
     def is_fitted(self) -> bool:
@@ -132,9 +146,9 @@ class StyleModel:
                 raise StyleModelError(
                     f"take {m.name!r} has a different skeleton from {first.name!r} (joints, "
                     "channels or offsets differ): fit one style per skeleton")
-        prepared = [self.prepare(m) for m in takes]
+        resampled = [self._resampled(m) for m in takes]
         min_frames = self.order + 2
-        for m in prepared:
+        for m in resampled:
             if m.num_frames < min_frames:
                 raise StyleModelError(
                     f"take {m.name!r} is {m.duration:.2f} s long, {m.num_frames} frames at the "
@@ -145,6 +159,7 @@ class StyleModel:
                     f"take {m.name!r} has {m.num_frames} frames at {self.fps:g} fps, enough for "
                     f"at most {max_bands(m.num_frames, self.wavelet)} bands; bands={self.bands} "
                     "asks for more: lower bands")
+        prepared, floors = zip(*(self._on_floor(m) for m in resampled), strict=True)
         labels = []
         for m in prepared:
             try:
@@ -166,6 +181,7 @@ class StyleModel:
         bands = [torch.as_tensor(decompose(t, self.bands, self.wavelet)) for t in tables]
         self.spec_ = spec
         self.take_names_ = [m.name for m in prepared]
+        self.floors_ = [float(f) for f in floors]
         self.scale_ = float(first.scale)
         self.band_takes_ = bands
         self.labels_ = [np.asarray(lab, dtype=np.int64) for lab in labels]
@@ -173,10 +189,26 @@ class StyleModel:
         return self
 
     def prepare(self, m: Motion) -> Motion:
-        """The take as the model sees it: reference frame dropped, resampled to ``fps``."""
+        """The take as the model sees it: reference frame dropped, resampled to ``fps``, put
+        on its floor (``floor``: its root lowered by the floor's height).
+
+        Raises:
+            StyleModelError: ``floor="auto"`` and the take's feet cannot be found.
+        """
+        return self._on_floor(self._resampled(m))[0]
+
+    def _resampled(self, m: Motion) -> Motion:
         if self.drop_reference_frame:
             m = m.without_reference_frame()
         return m.resample(self.fps) if abs(m.fps - self.fps) > 1e-9 else m
+
+    def _on_floor(self, m: Motion) -> tuple[Motion, float]:
+        """``m`` put on its floor, and the floor's height (m, BVH ``y``) before."""
+        try:
+            floor = standing_floor(m, self.feet) if self.floor == "auto" else float(self.floor)
+            return on_floor(m, floor), floor
+        except TorchTextureError as e:
+            raise StyleModelError(f"cannot put take {m.name!r} on its floor: {e}") from None
 
     def _build(self) -> None:
         """Derived state (phase model, conditioning, kernel tables) from the analysis."""
@@ -323,6 +355,7 @@ class StyleModel:
         state = {
             "format": FORMAT, "version": FORMAT_VERSION, "params": self.get_params(),
             "spec": self.spec_.to_dict(), "take_names": list(self.take_names_),
+            "floors": list(self.floors_),
             "scale": self.scale_, "bands": [b.clone() for b in self.band_takes_],
             "labels": [torch.as_tensor(lab) for lab in self.labels_],
         }
@@ -354,10 +387,13 @@ class StyleModel:
         if state["version"] == FORMAT_VERSION:
             state = _unwrap(p, state)
         try:
-            model = cls(**state["params"])
+            # files from before ``floor`` were fitted on the takes as recorded
+            model = cls(**{"floor": 0.0, **state["params"]})
             model._check_params()
             model.spec_ = FeatureSpec.from_dict(state["spec"])
             model.take_names_ = list(state["take_names"])
+            model.floors_ = [float(f) for f in state.get("floors", [0.0] * len(
+                model.take_names_))]
             model.scale_ = float(state["scale"])
             model.band_takes_ = list(state["bands"])
             model.labels_ = [lab.numpy() for lab in state["labels"]]

@@ -72,13 +72,18 @@ class RefineParams:
         ramp: fraction of ``iterations`` over which the hard weight grows.
         soft_frames: fraction of frames the soft term scores per step (a fresh random subset
             each step; 1.0 scores all).
-        sole_lift: planted sole points stand this high above the floor. The takes' own
-            planted feet stand higher (the CMU walks' lowest sole point with the heel down:
-            median 7.5 mm above ``y = 0``; float 6.4 mm in ``check``), so pinning them at
-            1 mm stretches the stance leg (the knee 9° straighter than the takes' along
-            straight plans); lifts near ``check``'s 5-mm float tolerance would make its skate
-            and float readings a coin flip per frame, so the lift stays well under it.
-        approach_height: a free foot's lowest point on the frames next to its footfalls.
+        sole_lift: planted sole points stand this high above the floor. The style model puts
+            its takes on their floor (``StyleModel(floor="auto")``), so its walks' planted feet
+            stand on ``y = 0`` and pinning them here keeps the takes' legs. (Fitted on the
+            takes as recorded, whose planted feet stand 6–8 mm up, pinning them at 1 mm
+            stretched the stance knee 9° straighter than the takes' on straight plans.) Lifts
+            near ``check``'s 5-mm float tolerance would make its skate and float readings a
+            coin flip per frame, so the lift stays well under it.
+        approach_height: a free foot's lowest point on the frames next to its footfalls: it
+            lands from and lifts off to this height in one frame, so the contact detector reads
+            its footfalls where they are planned (a foot that hovers lower, slower than
+            0.3 m/s, reads as down a frame or two early: planned-phase agreement 0.88 on the
+            default plan with 8 mm, 0.91 with 18 mm).
         clearance, clearance_frames: a free foot further than ``clearance_frames`` from its
             footfalls stays this high.
         landing_frames, landing_speed: on this many frames before a footfall (and after it),
@@ -87,8 +92,11 @@ class RefineParams:
             median; :data:`LANDING_SPEED` × time where the style has no such figure), or
             than ``landing_speed`` (m/s) × time: it comes in to land and leaves as the
             style's feet do, instead of stopping dead or skimming the floor at speed.
+            landing_min: and at least this fraction of that distance away: it does not creep
+            in (the one-sided bound let refined feet come in at half the takes' speed).
         tolerance: a character is done when every pinned point is this close to its target
-            and no sole point is below the floor by more than this.
+            and no sole point is below the floor by more than this (a pinned foot still moves
+            within it: 3 mm gave 1.2 mm of skate on the default plan, 2 mm 0.9 mm).
         miss: a footfall whose worst pinned point is further than this is reported missed.
         window: frames either side in the soft term's densities (paper: 8).
         betas, eps: Adam's.
@@ -115,12 +123,13 @@ class RefineParams:
     path: float = 1.0
     soft_frames: float = 0.15
     sole_lift: float = 0.001
-    approach_height: float = 0.008
+    approach_height: float = 0.018
     clearance: float = 0.015
     clearance_frames: int = 3
     landing_frames: int = 4
     landing_speed: float | None = None
-    tolerance: float = 0.003
+    landing_min: float = 0.7
+    tolerance: float = 0.002
     miss: float = 0.005
     window: int = 4
     root_accel: float = 8.0
@@ -212,7 +221,8 @@ class Targets:
     """Per character the plan as tensors: ``target`` ``(B, T, 2, P, 3)`` sole point
     positions, ``pin`` ``(B, T, 2, P)`` which are pinned; ``tether`` ``(B, T, 2, P, 3)``,
     ``tether_mask`` ``(B, T, 2, P)`` and ``tether_radius`` ``(B, T, 2)``: near a footfall, how
-    far a point may be from where it lands or lifted off; ``low`` ``(B, T, 2)`` the least
+    far a point may be from where it lands or lifted off, and ``tether_inner`` ``(B, T, 2)``
+    how far it is at least; ``low`` ``(B, T, 2)`` the least
     height of each foot's sole points, ``planted`` ``(B, T, 2)`` bool, ``path`` ``(B, T, 3)``
     or ``None`` and ``has_path`` ``(B,)``."""
 
@@ -221,6 +231,7 @@ class Targets:
     tether: torch.Tensor
     tether_mask: torch.Tensor
     tether_radius: torch.Tensor
+    tether_inner: torch.Tensor
     low: torch.Tensor
     planted: torch.Tensor
     path: torch.Tensor
@@ -241,6 +252,7 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
     tether = np.zeros((B, T, 2, P, 3))
     tmask = np.zeros((B, T, 2, P), bool)
     tradius = np.zeros((B, T, 2))
+    tinner = np.zeros((B, T, 2))
     low = np.zeros((B, T, 2))
     planted = np.zeros((B, T, 2), bool)
     path = np.zeros((B, T, 3))
@@ -274,6 +286,7 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
                             tether[b, t, i] = target[b, t_ref, i]
                             tmask[b, t, i] = pin[b, t_ref, i]
                             tradius[b, t, i] = _reach(swing, params, k / plan.fps, lift)
+                            tinner[b, t, i] = params.landing_min * tradius[b, t, i]
                 planted[b, a:e, i] = True
                 m = params.clearance_frames
                 near[max(0, a - m):min(T, e + m)] = True
@@ -298,7 +311,7 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
         return torch.as_tensor(x, dtype=dtype)
 
     return Targets(t(target), torch.as_tensor(pin), t(tether), torch.as_tensor(tmask),
-                   t(tradius), t(low), torch.as_tensor(planted), t(path),
+                   t(tradius), t(tinner), t(low), torch.as_tensor(planted), t(path),
                    torch.as_tensor(has_path))
 
 
@@ -547,7 +560,8 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         n_pin = pin.sum((1, 2, 3)).clamp(min=1.0)
         plant = (err * pin).sum((1, 2, 3)) / n_pin / 0.01**2
         gap = (pts - rows(tg.tether, sel))[..., 0::2].contiguous().norm(dim=-1)  # (b,T,2,P)
-        over = (torch.relu(gap - rows(tg.tether_radius, sel).unsqueeze(-1))
+        over = ((torch.relu(gap - rows(tg.tether_radius, sel).unsqueeze(-1))
+                 + torch.relu(rows(tg.tether_inner, sel).unsqueeze(-1) - gap))
                 * rows(tg.tether_mask, sel))
         plant = plant + over.pow(2).sum((1, 2, 3)) / n_pin / 0.01**2
         y = pts[..., 1]
