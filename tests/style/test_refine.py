@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -190,11 +191,15 @@ def test_refinement_keeps_the_pelvis_smooth(model, refined):
     assert _root_accel(loose.motions[0]).max() > bound * 2.0
 
 
-def test_refinement_refuses_bad_offset_levels(model):
+def test_refinement_refuses_bad_offset_levels_and_steps(model):
     for levels in ((), (0, 4)):
         with pytest.raises(ValueError, match="offset_levels"):
             model.synthesize(1, seconds=1, refine=True,
                              refine_params=RefineParams(offset_levels=levels))
+    for step in (-0.1, float("nan")):
+        with pytest.raises(ValueError, match="upper_step"):
+            model.synthesize(1, seconds=1, refine=True,
+                             refine_params=RefineParams(upper_step=step))
 
 
 def test_refinement_keeps_the_texture(model, refined):
@@ -208,6 +213,21 @@ def test_refinement_keeps_the_texture(model, refined):
     e_raw = refined.raw_bands[:, -1][..., low].var(dim=1).sum()
     e_ref = refined.bands[:, -1][..., low].var(dim=1).sum()
     assert 0.3 < float(e_ref / e_raw) < 2.0
+
+
+def test_the_last_pass_moves_the_upper_body_in_short_steps(model, refined):
+    """``upper_step`` scales the upper body's steps in the last pass: 0 keeps it exactly as
+    sampled (to float32 rounding), the default moves it less than full steps do."""
+    up = model.refine_problem(FAST.window).upper
+
+    def moved(step: float) -> float:
+        syn = model.synthesize(1, seconds=2, seed=2, refine=True,
+                               refine_params=replace(FAST, upper_step=step))
+        return float((syn.bands - syn.raw_bands)[..., up].abs().mean())
+
+    full = moved(1.0)
+    assert moved(0.0) < 1e-4 * full  # float32 refinement: the raw values to ~1e-7
+    assert 0.05 * full < moved(FAST.upper_step) < 0.7 * full
 
 
 def test_refinement_is_deterministic_and_per_character(model, refined):

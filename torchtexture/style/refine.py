@@ -62,6 +62,13 @@ class RefineParams:
         iterations: most Adam steps of the main loop.
         min_iterations: steps before a character may stop.
         final_iterations: steps of the last pass (free leg and upper body).
+        upper_step: the upper body's Adam steps in the last pass, as a fraction of the free
+            leg's. Under the soft term alone the upper body drifts towards the densities'
+            modes, so the walks grow alike; short steps let it follow the refined legs but stay
+            the one sampled (diversity of the straight plan's walks: 0.658 at 1.0, 0.669 at
+            0.5, 0.673 at 0.35, 0.676 at 0.25, raw 0.666). Longer steps smooth more of a
+            glitchy style's top band (the funky walk's per angle: 10.7× real at 1.0, 20× at
+            0.35, 23× at 0.25, raw 22×).
         lr: first Adam step, in band-std units (the root offset: in units of 5 cm);
             lr_end: the last.
         soft, smooth, path: weights of the style, smoothness and root-path terms.
@@ -113,6 +120,7 @@ class RefineParams:
     iterations: int = 150
     min_iterations: int = 30
     final_iterations: int = 15
+    upper_step: float = 0.35
     lr: float = 0.05
     lr_end: float = 0.02
     soft: float = 1.0
@@ -491,6 +499,8 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     levels = tuple(int(s_) for s_ in p.offset_levels)
     if not levels or min(levels) < 1:
         raise ValueError(f"offset_levels must be frame counts ≥ 1, got {p.offset_levels!r}")
+    if not (math.isfinite(p.upper_step) and p.upper_step >= 0):
+        raise ValueError(f"upper_step must be a finite fraction ≥ 0, got {p.upper_step!r}")
     offs = [torch.zeros(B, (T - 1) // s_ + 2 if s_ > 1 else T, 3, dtype=dtype,
                         requires_grad=True) for s_ in levels]
     interp = []
@@ -651,6 +661,8 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     others = lower[(legs[lower] < 0) & ~prob.root_dofs[lower]]
     free[:, :, others] = 1.0
     free = free.unsqueeze(2)  # (B, T, 1, D)
+    step_scale = torch.ones(D, dtype=dtype)
+    step_scale[upper] = p.upper_step
     with torch.no_grad():
         start_all = torch.zeros(B, T, K, D, dtype=dtype).index_copy_(-1, lower, z_low)
     z_all.append(start_all.requires_grad_(True))
@@ -668,7 +680,10 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
             per_char.sum().backward()
             with torch.no_grad():
                 z_all[0].grad *= free
+                before = z_all[0].detach().clone()
             opt2.step()
+            with torch.no_grad():  # the upper body's steps are shorter (p.upper_step)
+                z_all[0].sub_(before).mul_(step_scale).add_(before)
             record("final", i, tm, w_hard)
             bar.update(1)
     bar.close()
