@@ -14,7 +14,7 @@ from torchtexture.analysis.floor import sole_tracks
 from torchtexture.analysis.phases import find_feet, phase_progress
 from torchtexture.motion.features import RootStart
 from torchtexture.motion.limbs import Limbs, limb_kinematics
-from torchtexture.motion.soles import sole
+from torchtexture.motion.soles import SoleParams, flat_foot, sole
 from torchtexture.physics import build_humanoid, check, mujoco_to_bvh, replay
 from torchtexture.physics.replay import box_corners
 from torchtexture.style.refine import RefineParams, _roughness, _slots
@@ -155,6 +155,29 @@ def test_sole_points_are_the_humanoids_foot_box_corners(walk_35_01):
                                             hum.model.geom_size[g]))
         d = np.linalg.norm(pts[:, :, None] - corners[:, None], axis=-1).min(-1)
         assert d.max() < 1e-9
+
+
+def test_the_ball_is_the_toe_box_s_and_carries_a_foot_on_its_toes(model, refined):
+    """The heel box ends ``arch`` above the ball, so a flat foot stands on its toe box (the
+    heel box just clear of the floor) and while a refined foot is on its toes its lowest point
+    is one of the pinned toe-box corners, not a heel-box corner sweeping forward as the heel
+    turns about the toe joint."""
+    skel = model.spec_.skeleton
+    for foot in find_feet(skel, model.feet).values():
+        part = np.asarray(sole(skel, foot).part)
+        h = flat_foot(skel, foot).heights
+        h0 = flat_foot(skel, foot, SoleParams(arch=0.0)).heights
+        assert h[part == "toe"].max() < 1e-9 and 0.001 < h[part == "heel"].min() < 0.004
+        assert h0[part == "heel"].max() < 1e-9  # without the arch the heel box is lowest
+    on_toe, by_toe_box = 0, 0
+    for m, plan in zip(refined.motions, refined.plans, strict=True):
+        tracks = sole_tracks(m, model.feet)
+        for f in plan.footfalls:
+            lowest = np.argmin(tracks[f.foot][f.heel_off:f.end, :, 2], axis=1)
+            part = np.asarray(sole(skel, find_feet(skel, model.feet)[f.foot]).part)
+            on_toe += len(lowest)
+            by_toe_box += int((part[lowest] == "toe").sum())
+    assert on_toe > 20 and by_toe_box >= 0.95 * on_toe, (by_toe_box, on_toe)
 
 
 def test_refinement_plants_the_feet(model, refined):

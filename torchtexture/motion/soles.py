@@ -10,6 +10,14 @@ ankle by ``heel_height * L`` and below the ball by ``ball_height * L``, "below" 
 direction of the shin in the rest pose (the shin is upright when the foot is planted) —
 measured on CMU stance: ankle 6-7 cm, ball 2.5 cm, tip 1-2 cm above the floor.
 
+The heel box's front end stands ``arch * L`` (4 mm on CMU) above the ball, under the arch, so
+the ball is the toe box's alone. A foot rolling onto its toes turns its heel box about the toe
+joint, 2.6 cm above the floor: a heel-box corner on the ball would sweep forward about 1 mm a
+frame while still the lowest point of the foot — read as skating by the check — although the
+toe box, which carries the ball, stands still. With the arch the toe box's corners are the
+lowest points whenever the toe box is down (on the refined walks: skate 0.86 → 0.31 mm on the
+default plan, the takes' own 5.9 → 6.6 mm mean).
+
 Coordinates are BVH's (Y up), in metres, in the frame of the joint a box hangs from.
 """
 
@@ -37,6 +45,7 @@ class SoleParams:
 
     heel_height: float = 0.5
     ball_height: float = 0.2
+    arch: float = 0.03  # the heel box's front end stands this much above the ball
     tip_height: float = 0.1
     heel_back: float = 0.25  # the heel reaches this far behind the ankle
     foot_width: float = 0.7
@@ -108,7 +117,8 @@ def sole_boxes(skel: Skeleton, foot: Foot, params: SoleParams | None = None) -> 
     down = _unit(_unit(shin) - (_unit(shin) @ f) * f)
     width, thick = p.foot_width * L, p.sole_thickness * L
     heel = p.heel_height * L * down - p.heel_back * L * f
-    ball = b + p.ball_height * L * down
+    # the heel box ends under the arch, just above the ball the toe box stands on
+    ball = b + (p.ball_height - p.arch) * L * down
     boxes = [_box(foot.ankle, heel, ball, down, width, thick, "heel")]
     if ball_joint == foot.toe:  # a toe joint: a second box from the ball to the tip
         tip = off[foot.tip] if foot.tip != foot.toe else p.toe_length * L * f
@@ -185,7 +195,11 @@ def _flatten(box: SoleBox) -> np.ndarray:
 
 
 def flat_foot(skel: Skeleton, foot: Foot, params: SoleParams | None = None) -> FlatFoot:
-    """The flat-foot layout of ``foot``'s sole points (heading along +Z)."""
+    """The flat-foot layout of ``foot``'s sole points (heading along +Z): the heel box's bottom
+    lies flat and the toe box hangs from the toe joint as in the rest pose, which with the
+    ``arch`` puts it 1.4–2.4 mm below the heel box on CMU — a flat foot stands on its toe box,
+    its heel just clear (the takes' own flat feet are pitched further: their heel corners
+    stand 1–2.5 cm above their ball's)."""
     boxes = sole_boxes(skel, foot, params)
     r_a = _flatten(boxes[0])
     pts = [boxes[0].bottom_corners() @ r_a.T]

@@ -102,8 +102,10 @@ class RefineParams:
             landing_min: and at least this fraction of that distance away: it does not creep
             in (the one-sided bound let refined feet come in at half the takes' speed).
         tolerance: a character is done when every pinned point is this close to its target
-            and no sole point is below the floor by more than this (a pinned foot still moves
-            within it: 3 mm gave 1.2 mm of skate on the default plan, 2 mm 0.9 mm).
+            and no sole point is below the floor by more than this. A pinned foot still moves
+            within it, so it sets the skate against the steps taken (default plan, 20
+            characters: 3 mm 0.76 mm skate after 87 steps, 2.5 mm ~0.5 after ~95, 2 mm 0.31
+            after 107; the held-out walk 0.88 / 0.66 / 0.43 mm).
         miss: a footfall whose worst pinned point is further than this is reported missed.
         window: frames either side in the soft term's densities (paper: 8).
         betas, eps: Adam's.
@@ -137,7 +139,7 @@ class RefineParams:
     landing_frames: int = 4
     landing_speed: float | None = None
     landing_min: float = 0.7
-    tolerance: float = 0.002
+    tolerance: float = 0.0025
     miss: float = 0.005
     window: int = 4
     root_accel: float = 8.0

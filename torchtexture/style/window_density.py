@@ -211,7 +211,9 @@ class WindowDensity:
         n_bp = torch.bincount(owner * len(self.data) + flat_slot[rows],
                               minlength=B * len(self.data)).view(B, -1).to(dt)
         count = n_bp.sum(1) * G
-        return (sums - n_bp @ per_phase) / count.clamp(min=1.0)
+        # an elementwise sum, not ``n_bp @ per_phase``: a matrix-vector product's rounding
+        # depends on how many rows it has, so a character's value would depend on its batch
+        return (sums - (n_bp * per_phase).sum(1)) / count.clamp(min=1.0)
 
 
 #: every kernel-sum product has at least this many query rows: below that, the CPU's matrix
