@@ -16,6 +16,7 @@ import argparse
 import numpy as np
 
 from torchtexture import StyleModel, read_bvh
+from torchtexture.analysis.floor import on_floor, standing_floor
 from torchtexture.analysis.stats import hip_knee_angles
 from torchtexture.data import cmu_take
 from torchtexture.physics import check
@@ -51,11 +52,14 @@ def main(argv: list[str] | None = None) -> int:
         print(f"| {name} | {vals} | {samp / held:.3f} |")
     for t in takes:  # at the samples' 30 fps, over the 4 ways to pick every 4th frame
         ref = t.drop_first_frame()
-        runs = [check(ref.slice(off).resample(30.0)) for off in range(4)]
+        # on its floor, as the models see their takes (StyleModel(floor="auto"))
+        cut = [ref.slice(off).resample(30.0) for off in range(4)]
+        runs = [check(on_floor(c, standing_floor(c))) for c in cut]
         vals = " | ".join(f"{np.mean([r[k] for r in runs]):.2f} "
                           f"({min(r[k] for r in runs):.2f}–{max(r[k] for r in runs):.2f})"
                           for k in keys)
-        print(f"| real take {t.name} at 30 fps, mean (range over 4 frame offsets) | {vals} | – |")
+        print(f"| real take {t.name} at 30 fps on its floor, mean (range over 4 frame offsets) "
+              f"| {vals} | – |")
     return 0
 
 
