@@ -9,8 +9,9 @@ off) is divided by ``k`` frames' time: the mean speed over its last (first) ``k`
 median over footfalls. The sole points are the MuJoCo humanoid's foot-box corners, as in
 ``torchtexture check``. Rows: the real takes; walks refined with the default ``RefineParams``
 (tethers from the style's own landings, ``GaitStats.reach``, over 4 frames); and, per
-``--fixed`` speed, the same walks refined with that fixed bound over 3 frames (0.4 m/s was the
-default before), each with the check's skate ratio (README, "Refinement").
+``--fixed`` speed, the same walks refined with that fixed bound over 3 frames and no lower
+bound (``landing_min=0``; 0.4 m/s was the default before), each with the check's skate ratio
+(README, "Refinement").
 """
 
 from __future__ import annotations
@@ -82,8 +83,8 @@ def main(argv: list[str] | None = None) -> int:
 
     row(f"real {' + '.join(args.takes)}", takes, [FootPlan.from_motion(t) for t in takes])
     runs = [("refined, the style's own landings (default)", RefineParams())]
-    runs += [(f"refined, fixed {v:g} m/s over 3 frames", replace(RefineParams(), landing_speed=v,
-                                                               landing_frames=3))
+    runs += [(f"refined, fixed {v:g} m/s over 3 frames, no lower bound",
+              replace(RefineParams(), landing_speed=v, landing_frames=3, landing_min=0.0))
              for v in args.fixed]
     for label, prm in runs:
         syn = model.synthesize(args.n, seconds=10.0, seed=args.seed, refine=True,

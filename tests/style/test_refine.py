@@ -223,6 +223,10 @@ def test_refinement_refuses_bad_offset_levels_and_steps(model):
         with pytest.raises(ValueError, match="upper_step"):
             model.synthesize(1, seconds=1, refine=True,
                              refine_params=RefineParams(upper_step=step))
+    for lm in (-0.1, 1.5, float("nan")):
+        with pytest.raises(ValueError, match="landing_min"):
+            model.synthesize(1, seconds=1, refine=True,
+                             refine_params=RefineParams(landing_min=lm))
 
 
 def test_refinement_keeps_the_texture(model, refined):
@@ -311,6 +315,16 @@ def test_landing_tethers_follow_the_styles_own_approach(model):
             g.landing_reach[k - 1], rel=1e-6)
         assert float(tg.tether_inner[0, f.start - k, side]) == pytest.approx(
             prm.landing_min * g.landing_reach[k - 1], rel=1e-6)
+    # on the spot, a foot need not keep further from its footfall than half its swing
+    spot = model.plan("in-place", steps=6, seed=0)
+    tg = plan_targets([spot], model.refine_problem().geom, prm, swing=g)
+    own = [f for f in spot.footfalls if f.foot == spot.footfalls[2].foot]
+    f, nxt = own[1], own[2]
+    side = ("left", "right").index(f.foot)
+    half = 0.5 * float(np.linalg.norm(np.subtract(nxt.position, f.position)))
+    after = tg.tether_inner[0, f.end:f.end + prm.landing_frames, side]
+    assert 0 < float(after.max()) <= half + 1e-6
+    assert float(after.max()) < prm.landing_min * g.liftoff_reach[prm.landing_frames - 1]
 
 
 def test_refined_feet_come_in_to_land_as_the_styles_do(model, refined):

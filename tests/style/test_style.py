@@ -208,6 +208,10 @@ def test_takes_are_put_on_their_floor_and_the_walks_stand_on_it(model, walk_35_0
     for bad in ("high", True, float("nan"), None):
         with pytest.raises(StyleModelError, match="floor must be"):
             StyleModel(floor=bad).fit(walk_35_01)
+        with pytest.raises(StyleModelError, match="floor must be"):
+            StyleModel(floor=bad).prepare(walk_35_01)
+    lowered = StyleModel(floor=np.float32(0.01)).prepare(walk_35_01)
+    assert standing_floor(lowered) == pytest.approx(f - 0.01, abs=1e-6)
 
 
 def test_files_from_before_the_floor_load_as_recorded(model, tmp_path):

@@ -19,6 +19,7 @@ import torch
 
 from ..errors import TorchTextureError
 from ..motion.feet import find_feet
+from ..motion.motion import Motion
 from ..motion.soles import sole
 
 
@@ -78,7 +79,7 @@ def estimate_floor(height: np.ndarray, speed: np.ndarray, still_speed: float = S
     return float(np.median(h[still])) if still.any() else float(np.percentile(h, percentile))
 
 
-def sole_tracks(motion, feet: Mapping | None = None) -> dict[str, np.ndarray]:
+def sole_tracks(motion: Motion, feet: Mapping | None = None) -> dict[str, np.ndarray]:
     """World positions of each foot's sole points, Z up: ``{side: (T, P, 3)}`` (``x``, ``z``
     horizontal, ``y`` up, as :func:`lowest_point_track` takes them)."""
     skel = motion.skeleton
@@ -92,7 +93,7 @@ def sole_tracks(motion, feet: Mapping | None = None) -> dict[str, np.ndarray]:
     return out
 
 
-def standing_floor(motion, feet: Mapping | None = None,
+def standing_floor(motion: Motion, feet: Mapping | None = None,
                    still_speed: float = STILL_SPEED) -> float:
     """Height (m, BVH ``y``) of the floor ``motion``'s feet stand on: :func:`estimate_floor`
     over both feet's lowest sole points.
@@ -102,8 +103,9 @@ def standing_floor(motion, feet: Mapping | None = None,
         found or have no length.
     """
     if motion.num_frames < 2:
-        raise FloorError(f"take {motion.name!r} has {motion.num_frames} frame: finding its "
-                         "floor needs at least 2 (the feet's speed)")
+        n = motion.num_frames
+        raise FloorError(f"take {motion.name!r} has {n} frame{'' if n == 1 else 's'}: finding "
+                         "its floor needs at least 2 (the feet's speed)")
     heights, speeds = [], []
     for pts in sole_tracks(motion, feet).values():
         h, _, disp = lowest_point_track(pts)
@@ -112,7 +114,7 @@ def standing_floor(motion, feet: Mapping | None = None,
     return estimate_floor(np.concatenate(heights), np.concatenate(speeds), still_speed)
 
 
-def on_floor(motion, floor: float):
+def on_floor(motion: Motion, floor: float) -> Motion:
     """``motion`` with its floor, ``floor`` metres up (BVH ``y``), moved to ``y = 0``: its
     root's ``Y`` position channel lowered by ``floor`` (the same take for ``floor == 0``).
 

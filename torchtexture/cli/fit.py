@@ -18,15 +18,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fps", type=float, default=30.0, help="model frame rate (default 30)")
     p.add_argument("--scale", type=float, default=None,
                    help="metres per BVH unit (default: detected from leg length)")
+    p.add_argument("--floor", default="auto",
+                   help="the takes' floor: 'auto' (default) puts each on the floor its feet "
+                        "stand on; a height in metres (BVH y) lowers every take by it; 0 "
+                        "takes them as recorded")
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..errors import StyleModelError
     from ..motion.bvh import read_bvh
     from ..style.model import StyleModel
 
+    floor = args.floor
+    if floor != "auto":
+        try:
+            floor = float(floor)
+        except ValueError:
+            raise StyleModelError(f"--floor must be 'auto' or a height in metres, got "
+                                  f"{floor!r}") from None
     takes = [read_bvh(t, scale=args.scale) for t in args.takes]
     model = StyleModel(bands=args.bands, order=args.order, sigma_scale=args.sigma_scale,
-                       fps=args.fps).fit(takes)
+                       fps=args.fps, floor=floor).fit(takes)
     path = model.save(args.output)
     print(model)
     print(f"wrote {path}")

@@ -1,9 +1,10 @@
 """The soles of the feet: the points a foot stands on, defined once for every wing.
 
 Each foot is two boxes, as in the MuJoCo humanoid: a *heel box* on the ankle joint whose bottom
-face runs from the heel (behind and below the ankle) to the ball (below the toe joint), and a
-*toe box* on the toe joint from the ball to the tip. The bottom corners of the boxes are the
-*sole points*: what refinement pins to the floor is what the physical check measures.
+face runs from the heel (behind and below the ankle) to the arch (just above the ball, below
+the toe joint), and a *toe box* on the toe joint from the ball to the tip. The bottom corners
+of the boxes are the *sole points*: what refinement pins to the floor is what the physical
+check measures.
 
 Sizes are fractions of the ankle-to-ball length ``L`` (CMU: 0.13 m). The sole lies below the
 ankle by ``heel_height * L`` and below the ball by ``ball_height * L``, "below" being the
@@ -16,7 +17,8 @@ joint, 2.6 cm above the floor: a heel-box corner on the ball would sweep forward
 frame while still the lowest point of the foot — read as skating by the check — although the
 toe box, which carries the ball, stands still. With the arch the toe box's corners are the
 lowest points whenever the toe box is down (on the refined walks: skate 0.86 → 0.31 mm on the
-default plan, the takes' own 5.9 → 6.6 mm mean).
+default plan at a 2-mm refinement tolerance; the takes' own 5.9 → 6.6 mm mean). A foot without
+a toe box stands on its heel box alone, which then runs to the ball.
 
 Coordinates are BVH's (Y up), in metres, in the frame of the joint a box hangs from.
 """
@@ -117,14 +119,18 @@ def sole_boxes(skel: Skeleton, foot: Foot, params: SoleParams | None = None) -> 
     down = _unit(_unit(shin) - (_unit(shin) @ f) * f)
     width, thick = p.foot_width * L, p.sole_thickness * L
     heel = p.heel_height * L * down - p.heel_back * L * f
-    # the heel box ends under the arch, just above the ball the toe box stands on
-    ball = b + (p.ball_height - p.arch) * L * down
-    boxes = [_box(foot.ankle, heel, ball, down, width, thick, "heel")]
+    tip = None
     if ball_joint == foot.toe:  # a toe joint: a second box from the ball to the tip
         tip = off[foot.tip] if foot.tip != foot.toe else p.toe_length * L * f
-        if np.linalg.norm(tip) > 1e-6:
-            boxes.append(_box(foot.toe, p.ball_height * L * down, tip + p.tip_height * L * down,
-                              down, width, thick, "toe"))
+        tip = tip if np.linalg.norm(tip) > 1e-6 else None
+    # with a toe box, the heel box ends under the arch, just above the ball the toe box
+    # stands on; without one it stands on the ball itself
+    arch = p.arch if tip is not None else 0.0
+    ball = b + (p.ball_height - arch) * L * down
+    boxes = [_box(foot.ankle, heel, ball, down, width, thick, "heel")]
+    if tip is not None:
+        boxes.append(_box(foot.toe, p.ball_height * L * down, tip + p.tip_height * L * down,
+                          down, width, thick, "toe"))
     return boxes
 
 
@@ -136,8 +142,8 @@ class Sole:
         joints: ``(P,)`` joint each point is fixed to.
         local: ``(P, 3)`` point in its joint's frame (BVH axes, metres).
         part: ``(P,)`` ``"heel"`` or ``"toe"``: which box the point belongs to; a foot on its
-            toe (heel lifted) stands on its ``"toe"`` points, and on the front corners of its
-            heel box, which lie on the ball.
+            toe (heel lifted) stands on its ``"toe"`` points (the heel box's front corners lie
+            just above the ball, under the arch; without a toe box they lie on it).
         front: ``(P,)`` bool, the point lies on the front edge of its box.
     """
 
@@ -174,8 +180,9 @@ class FlatFoot:
         offsets: ``(P, 2)`` horizontal position of each sole point (in :class:`Sole` order)
             relative to the foot centre, in the foot's heading frame: ``[:, 0]`` lateral
             (BVH +X when heading along +Z), ``[:, 1]`` forward.
-        heights: ``(P,)`` height of each point above the lowest one (0 for a foot whose two
-            boxes lie in one plane; the toe box of a skeleton may sit slightly off it).
+        heights: ``(P,)`` height of each point above the lowest one (the heel box lies flat
+            and the toe box hangs from the toe joint as in the rest pose: with the arch, 1–3 mm
+            below the heel box on CMU, so a flat foot stands on its toe box).
         forward: ``(3,)`` the heel box's long axis in the ankle frame: the foot's heading is
             the yaw of this axis.
 

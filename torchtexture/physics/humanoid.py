@@ -3,9 +3,10 @@
 A humanoid is built from any :class:`~torchtexture.motion.skeleton.Skeleton` — no
 hand-written XML per skeleton: a free joint at the root, a ball joint per rotating joint
 (three slide joints under it where a non-root joint has position channels), a capsule per
-bone, two boxes per foot (heel to ball, ball to toe tip) so heel and toe can touch the
-floor, a sphere for joints with no bone of their own, and masses from one uniform density
-scaled to ``total_mass``. The floor, light and materials come from ``models/scene.xml``.
+bone, two boxes per foot (heel to arch, ball to toe tip: :mod:`~torchtexture.motion.soles`)
+so heel and toe can touch the floor, a sphere for joints with no bone of their own, and
+masses from one uniform density scaled to ``total_mass``. The floor, light and materials
+come from ``models/scene.xml``.
 
 Axes: BVH is Y-up, MuJoCo Z-up. :func:`bvh_to_mujoco` maps BVH ``(x, y, z)`` to MuJoCo
 ``(z, x, y)`` — a proper rotation, so joint rotations map by conjugation.

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import io
 import math
+import numbers
 import os
 import warnings
 from collections.abc import Sequence
@@ -21,7 +22,7 @@ import torch
 
 from .._files import atomic_write
 from ..analysis.bands import DEFAULT_WAVELET, decompose, max_bands
-from ..analysis.floor import on_floor, standing_floor
+from ..analysis.floor import FloorError, on_floor, standing_floor
 from ..analysis.gait import GaitStats
 from ..analysis.phases import PHASE_NAMES, ContactParams, detect_contacts, label_segments
 from ..errors import ContactError, StyleModelError, TorchTextureError
@@ -34,7 +35,8 @@ from .sampler import SamplerTables, build_tables, conditioning_levels
 from .synthesis import Synthesis, build_plan, model_gait, refine_problem, synthesize
 
 FORMAT = "torchtexture.StyleModel"
-FORMAT_VERSION = 2  # 2: the state is a checksummed payload; 1 (no checksum) is still read
+FORMAT_VERSION = 3  # 3: takes on their floor (the `floor` parameter); 2: the state is a
+#                    checksummed payload; 1 (no checksum). 1 and 2 load with floor=0.0
 
 
 class StyleModel:
@@ -118,11 +120,7 @@ class StyleModel:
             raise StyleModelError(f"kernel must be 'full' or 'diagonal', got {self.kernel!r}")
         if not 0 < self.shrinkage <= 1:
             raise StyleModelError(f"shrinkage must be in (0, 1], got {self.shrinkage}")
-        if self.floor != "auto" and not (isinstance(self.floor, (int, float))
-                                         and not isinstance(self.floor, bool)
-                                         and math.isfinite(self.floor)):
-            raise StyleModelError("floor must be 'auto' or a height in metres, got "
-                                  f"{self.floor!r}")
+        _check_floor(self.floor)
 
     @property
     def is_fitted(self) -> bool:
@@ -204,11 +202,15 @@ class StyleModel:
 
     def _on_floor(self, m: Motion) -> tuple[Motion, float]:
         """``m`` put on its floor, and the floor's height (m, BVH ``y``) before."""
+        _check_floor(self.floor)
         try:
             floor = standing_floor(m, self.feet) if self.floor == "auto" else float(self.floor)
             return on_floor(m, floor), floor
-        except TorchTextureError as e:
-            raise StyleModelError(f"cannot put take {m.name!r} on its floor: {e}") from None
+        except FloorError as e:
+            raise StyleModelError(str(e)) from None
+        except TorchTextureError as e:  # the feet: not found, or no length
+            raise StyleModelError(f"cannot fit take {m.name!r} (finding its floor): {e}") \
+                from None
 
     def _build(self) -> None:
         """Derived state (phase model, conditioning, kernel tables) from the analysis."""
@@ -380,11 +382,11 @@ class StyleModel:
         if not isinstance(state, dict) or state.get("format") != FORMAT:
             raise StyleModelError(f"{p}: not a torchtexture style model (no "
                                   f"'{FORMAT}' header)")
-        if state.get("version") not in (1, FORMAT_VERSION):
+        if state.get("version") not in (1, 2, FORMAT_VERSION):
             raise StyleModelError(f"{p}: style model format version {state.get('version')!r} "
                                   f"is not supported (this torchtexture reads 1 to "
                                   f"{FORMAT_VERSION}): save it again with this version")
-        if state["version"] == FORMAT_VERSION:
+        if state["version"] >= 2:
             state = _unwrap(p, state)
         try:
             # files from before ``floor`` were fitted on the takes as recorded
@@ -416,6 +418,16 @@ class StyleModel:
         return (f"StyleModel({p}; fitted on {len(self.take_names_)} take(s) "
                 f"[{', '.join(self.take_names_)}], {frames} frames, {self.spec_.num_dofs} DOFs "
                 f"in {len(self.levels_)} levels, phases: {phases})")
+
+
+def _check_floor(floor) -> None:
+    """``floor`` is ``"auto"`` or a finite height in metres (not a bool)."""
+    if isinstance(floor, str) and floor == "auto":
+        return
+    if isinstance(floor, numbers.Real) and not isinstance(floor, bool) \
+            and math.isfinite(float(floor)):
+        return
+    raise StyleModelError(f"floor must be 'auto' or a height in metres, got {floor!r}")
 
 
 def _wrap(state: dict) -> dict:

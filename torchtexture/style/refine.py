@@ -99,8 +99,10 @@ class RefineParams:
             median; :data:`LANDING_SPEED` × time where the style has no such figure), or
             than ``landing_speed`` (m/s) × time: it comes in to land and leaves as the
             style's feet do, instead of stopping dead or skimming the floor at speed.
-            landing_min: and at least this fraction of that distance away: it does not creep
-            in (the one-sided bound let refined feet come in at half the takes' speed).
+        landing_min: on those frames the foot is also at least this fraction (0–1) of that
+            distance away — no more than half its swing's length, for steps on the spot — so
+            it does not creep in (the one-sided bound let refined feet come in at half the
+            takes' speed, and the contact detector read their strikes early).
         tolerance: a character is done when every pinned point is this close to its target
             and no sole point is below the floor by more than this. A pinned foot still moves
             within it, so it sets the skate against the steps taken (default plan, 20
@@ -278,10 +280,14 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
             near = np.zeros(T, bool)
             adjacent = np.zeros(T, bool)
             ball = geom.soles[s].ball
-            for f in plan.footfalls:
-                if f.foot != s:
-                    continue
+            own = [f for f in plan.footfalls if f.foot == s]
+            for j, f in enumerate(own):
                 a, e = f.start, f.end
+                # the swing's length into (out of) this footfall: a foot need not keep further
+                # from its footfall than half of it (steps on the spot)
+                stride = [np.inf if not 0 <= j + d < len(own) else
+                          float(np.linalg.norm(np.subtract(f.position, own[j + d].position)))
+                          for d in (-1, 1)]
                 c, sn = math.cos(f.heading), math.sin(f.heading)
                 off = geom.flat[s].offsets  # (P, 2) lateral, forward
                 xz = np.stack([f.position[0] + c * off[:, 0] + sn * off[:, 1],
@@ -296,13 +302,13 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
                             tether[b, t, i] = target[b, t_ref, i]
                             tmask[b, t, i] = pin[b, t_ref, i]
                             tradius[b, t, i] = _reach(swing, params, k / plan.fps, lift)
-                            tinner[b, t, i] = params.landing_min * tradius[b, t, i]
+                            tinner[b, t, i] = min(params.landing_min * tradius[b, t, i],
+                                                  0.5 * stride[int(lift)])
                 planted[b, a:e, i] = True
                 m = params.clearance_frames
                 near[max(0, a - m):min(T, e + m)] = True
                 adjacent[max(0, a - 1):a] = True
                 adjacent[e:min(T, e + 1)] = True
-            own = [f for f in plan.footfalls if f.foot == s]
             swinging = np.zeros(T, bool)
             for f0, f1 in zip(own[:-1], own[1:], strict=True):
                 if swing is None or f1.start - f0.end < 2:
@@ -503,6 +509,8 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         raise ValueError(f"offset_levels must be frame counts ≥ 1, got {p.offset_levels!r}")
     if not (math.isfinite(p.upper_step) and p.upper_step >= 0):
         raise ValueError(f"upper_step must be a finite fraction ≥ 0, got {p.upper_step!r}")
+    if not (math.isfinite(p.landing_min) and 0 <= p.landing_min <= 1):
+        raise ValueError(f"landing_min must be a fraction in [0, 1], got {p.landing_min!r}")
     offs = [torch.zeros(B, (T - 1) // s_ + 2 if s_ > 1 else T, 3, dtype=dtype,
                         requires_grad=True) for s_ in levels]
     interp = []
@@ -684,8 +692,9 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
                 z_all[0].grad *= free
                 before = z_all[0].detach().clone()
             opt2.step()
-            with torch.no_grad():  # the upper body's steps are shorter (p.upper_step)
-                z_all[0].sub_(before).mul_(step_scale).add_(before)
+            with torch.no_grad():  # the upper body's steps are shorter (p.upper_step); lerp is
+                # exact at weights 0 and 1, so the legs' steps are Adam's to the last bit
+                z_all[0].copy_(before.lerp_(z_all[0], step_scale))
             record("final", i, tm, w_hard)
             bar.update(1)
     bar.close()

@@ -85,7 +85,8 @@ def model_gait(model) -> GaitStats:
 
 
 def data_motions(model) -> list[Motion]:
-    """The fitted takes as the model sees them (resampled, reference frame dropped)."""
+    """The fitted takes as the model sees them (resampled, reference frame dropped, on their
+    floor)."""
     return [model.spec_.decode(b.sum(0).double(), model.fps, scale=model.scale_, name=name)
             for b, name in zip(model.band_takes_, model.take_names_, strict=True)]
 
