@@ -214,6 +214,15 @@ def test_takes_are_put_on_their_floor_and_the_walks_stand_on_it(model, walk_35_0
     assert standing_floor(lowered) == pytest.approx(f - 0.01, abs=1e-6)
 
 
+def test_takes_of_one_style_each_get_their_own_floor(cmu_path):
+    """Two takes of a session stand at different heights: each is lowered by its own."""
+    takes = [read_bvh(cmu_path(t)) for t in ("35_01", "35_02")]
+    m = StyleModel(bands=3).fit(takes)
+    assert len(m.floors_) == 2 and abs(m.floors_[0] - m.floors_[1]) > 3e-4
+    for t in takes:
+        assert standing_floor(m.prepare(t)) == pytest.approx(0.0, abs=1e-9)
+
+
 def test_files_from_before_the_floor_load_as_recorded(model, tmp_path):
     """A style model saved before ``floor`` existed was fitted on its takes as recorded, so it
     loads with ``floor=0.0``; a saved model keeps its floors."""
