@@ -78,7 +78,8 @@ class RefineParams:
             terms.
         ramp: fraction of ``iterations`` over which the hard weight grows.
         soft_frames: fraction of frames the soft term scores per step (a fresh random subset
-            each step; 1.0 scores all).
+            each step; 1.0 scores all). 0.12 rather than 0.15: the same figures on the normal
+            walk's plans, 5 % less time at 100 characters.
         sole_lift: planted sole points stand this high above the floor. The style model puts
             its takes on their floor (``StyleModel(floor="auto")``), so its walks' planted feet
             stand on ``y = 0`` and pinning them here keeps the takes' legs. (Fitted on the
@@ -133,7 +134,7 @@ class RefineParams:
     ramp: float = 0.3
     smooth: float = 1.0
     path: float = 1.0
-    soft_frames: float = 0.15
+    soft_frames: float = 0.12
     sole_lift: float = 0.001
     approach_height: float = 0.018
     clearance: float = 0.015
