@@ -236,5 +236,6 @@ def test_files_from_before_the_floor_load_as_recorded(model, tmp_path):
     state["version"] = 1
     old = tmp_path / "old.pt"
     torch.save(state, old)
-    loaded = StyleModel.load(old)
+    with pytest.warns(UserWarning, match="fit it again"):
+        loaded = StyleModel.load(old)
     assert loaded.floor == 0.0 and loaded.floors_ == [0.0]

@@ -390,6 +390,11 @@ class StyleModel:
             state = _unwrap(p, state)
         try:
             # files from before ``floor`` were fitted on the takes as recorded
+            if "floor" not in state["params"]:
+                warnings.warn(f"{p}: a style model from before takes were put on their floor: "
+                              "its walks stand where its takes' feet stood (CMU: 6-8 mm above "
+                              "y = 0, so refinement straightens the stance leg); fit it again "
+                              "for walks on the floor", stacklevel=2)
             model = cls(**{"floor": 0.0, **state["params"]})
             model._check_params()
             model.spec_ = FeatureSpec.from_dict(state["spec"])
