@@ -122,17 +122,28 @@ def test_from_timeline_lifts_a_heel_the_sample_lifts():
     assert plain.footfalls[0].heel_off == 10
 
 
-def test_from_timeline_ends_a_footfall_when_the_toe_pushes_off():
+def test_from_timeline_ends_a_footfall_when_the_toe_pushes_off_but_leaves_a_foot_down():
     lab = np.array([RIGHT_FLAT] * 10 + [RIGHT_TOE] * 6 + [LEFT_FLAT] * 9 + [LEFT_TOE] * 4)
     T = len(lab)
     centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
     yaw = {"left": np.zeros(T), "right": np.zeros(T)}
     toe = {"left": np.zeros(T), "right": np.zeros(T)}
     toe["right"][13:16] = [0.02, 0.05, 0.08]  # 5 cm up at frame 14: pushed off
+    # ... but the timeline has no foot down but the right until the left strikes at 16, so the
+    # toe stays down till then (no frame without a foot down where the timeline had one)
     plan = FootPlan.from_timeline(lab, centre, yaw, 30.0, toe_height=toe)
     r, left = plan.footfalls
-    assert (r.start, r.heel_off, r.end) == (0, 10, 14)
+    assert (r.start, r.heel_off, r.end) == (0, 10, 16)
     assert (left.start, left.heel_off, left.end) == (16, 25, 29)
+    # with the trailing toe down past the left's strike (overlap), the push-off ends it
+    toe["right"][:] = 0.0
+    toe["right"][16:19] = [0.02, 0.05, 0.08]  # up at frame 17, the left down since 16
+    plan = FootPlan.from_timeline(lab, centre, yaw, 30.0, overlap=3, toe_height=toe)
+    r, left = plan.footfalls
+    assert (r.start, r.heel_off, r.end) == (0, 10, 17)
+    assert left.start == 16
+    heel, toe_ = plan.contacts()
+    assert np.all(heel["left"] | toe_["left"] | heel["right"] | toe_["right"])
 
 
 def test_tidied_merges_near_footfalls_and_drops_taps():
@@ -154,9 +165,10 @@ def test_tidied_merges_near_footfalls_and_drops_taps():
     assert only_taps.tidied() is only_taps  # nothing would be left: kept as it is
 
 
-def test_from_timeline_keeps_a_pushed_off_foot_lifted():
+def test_from_timeline_keeps_a_pushed_off_foot_lifted_while_another_is_down():
     """A toe that rose past the push-off height is not put back down as a flat heel by a
-    flat phase later in the same contact run (a flickering timeline)."""
+    flat phase later in the same contact run (a flickering timeline) — while the other foot is
+    down; with no other foot down, the toe stays down and the run is one footfall."""
     lab = np.array([RIGHT_FLAT] * 6 + [RIGHT_TOE] * 4 + [RIGHT_FLAT] * 3 + [LEFT_FLAT] * 9)
     T = len(lab)
     centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
@@ -165,7 +177,18 @@ def test_from_timeline_keeps_a_pushed_off_foot_lifted():
     toe["right"][8:10] = 0.06  # pushed off at frame 8, then the labels say flat again
     plan = FootPlan.from_timeline(lab, centre, yaw, 30.0, toe_height=toe)
     right = [(f.start, f.heel_off, f.end) for f in plan.footfalls if f.foot == "right"]
-    assert right == [(0, 6, 8), (10, 13, 13)]
+    assert right == [(0, 13, 13)]  # nothing else was down at 8..9: no frame left without
+    # the other foot down over the flicker (its trailing toe, overlap): the push-off holds
+    lab2 = np.array([LEFT_FLAT] * 4 + [RIGHT_FLAT] * 6 + [RIGHT_TOE] * 4 + [RIGHT_FLAT] * 3
+                    + [LEFT_FLAT] * 9)
+    T2 = len(lab2)
+    centre2 = {"left": np.tile([0.1, 1.0], (T2, 1)), "right": np.tile([-0.1, 0.3], (T2, 1))}
+    yaw2 = {"left": np.zeros(T2), "right": np.zeros(T2)}
+    toe2 = {"left": np.zeros(T2), "right": np.zeros(T2)}
+    toe2["right"][12:14] = 0.06  # pushed off at frame 12; the left's toe is down 4..15
+    plan = FootPlan.from_timeline(lab2, centre2, yaw2, 30.0, overlap=11, toe_height=toe2)
+    right = [(f.start, f.heel_off, f.end) for f in plan.footfalls if f.foot == "right"]
+    assert right == [(4, 10, 12), (14, 17, 26)]  # (its last flat part trails its toe too)
 
 
 def test_from_motion_finds_the_takes_steps(model, walk_35_01):
@@ -277,3 +300,24 @@ def test_a_sample_along_a_plan_keeps_to_its_path(model):
     for m, plan in zip(syn.motions, plans, strict=True):
         off = np.linalg.norm(m.root_positions()[:, [0, 2]] - plan.path[:, :2], axis=1)
         assert off.max() < 0.08, off.max()
+
+
+def test_timeline_plans_leave_no_frame_without_a_foot_down_where_the_timeline_has_one(
+        walk_131_01):
+    """The funky walk's raw samples jerk their toes up mid-stance; reading those as push-offs
+    had left no foot down on 43 % of its timeline plans' frames (its timelines: 9 % flight). A
+    plan keeps a foot down wherever the sampled timeline has one, but for the taps too short
+    to pin (``tidied``)."""
+    from torchtexture.analysis.phases import FLIGHT
+    from torchtexture.style.synthesis import timeline_plans
+
+    model = StyleModel().fit(walk_131_01)
+    syn = model.synthesize(4, seconds=4, seed=0)
+    plans = timeline_plans(model, syn.raw, syn.phases)
+    lost = []
+    for plan, lab in zip(plans, syn.phases.numpy(), strict=True):
+        heel, toe = plan.contacts()
+        down = heel["left"] | toe["left"] | heel["right"] | toe["right"]
+        want = lab[:plan.frames] != FLIGHT
+        lost.append((want & ~down).sum() / want.sum())
+    assert max(lost) < 0.03, lost

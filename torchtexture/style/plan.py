@@ -371,7 +371,8 @@ class FootPlan:
         second half of a flat part is lifted from there on: the foot rolls onto its toe when
         the sample's own heel leaves the floor, not only when its phase says so. With
         ``toe_height``, a footfall ends where its toe rises more than ``toe_lift`` above the
-        lowest it was in the footfall: the sample has pushed off.
+        lowest it was in the footfall: the sample has pushed off — but never so as to leave
+        no foot down where the timeline has one down.
 
         Args:
             labels: ``(T,)`` phase labels.
@@ -392,12 +393,14 @@ class FootPlan:
                     if len(up):
                         heel[s][mid + int(up[0]):b] = False
                         toe[s][mid + int(up[0]):b] = True
+        timeline = {}
         for s in SIDES:
             down = heel[s] | toe[s]
             ext = down.copy()
             for _a, b in mask_runs(down):
                 ext[b:b + overlap] = True
             toe[s] = ext & ~heel[s]
+            timeline[s] = ext.copy()
             if toe_height is not None:
                 h = np.asarray(toe_height[s], dtype=np.float64)
                 for a, b in mask_runs(ext):
@@ -406,6 +409,14 @@ class FootPlan:
                         up = np.flatnonzero(h[a + c:a + e] > lowest + toe_lift)
                         if len(up):
                             toe[s][a + c + int(up[0]):a + e] = False
+        if toe_height is not None:
+            # a push-off read from the sample never leaves no foot down where its timeline had
+            # one: the toe stays down until the other foot is (a glitchy sample's toe jumps
+            # mid-stance; the funky walk's timeline plans had no foot down on 43 % of frames)
+            none = ~(heel["left"] | toe["left"] | heel["right"] | toe["right"])
+            for s in SIDES:
+                toe[s] |= none & timeline[s] & ~heel[s]
+        for s in SIDES:
             # a toe part belongs to the footfall before it: drop heel frames after a toe part
             # within one contact run, so each run is flat first and then on the toe (runs of
             # what is still down: a foot that pushed off stays lifted)
