@@ -87,9 +87,7 @@ def sole_tracks(motion: Motion, feet: Mapping | None = None) -> dict[str, np.nda
     pos, wrot = (a.numpy() for a in skel.forward_kinematics(rot, trans))
     out = {}
     for side, foot in find_feet(skel, feet).items():
-        so = sole(skel, foot)
-        pts = pos[:, so.joints] + np.einsum("tpij,pj->tpi", wrot[:, so.joints], so.local)
-        out[side] = pts[..., [0, 2, 1]]
+        out[side] = sole(skel, foot).world(pos, wrot)[..., [0, 2, 1]]
     return out
 
 

@@ -147,8 +147,7 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     for m, c in zip(motions, contacts, strict=True):
         pos, rot = _fk(m)
         for s in SIDES:
-            so = soles[s]
-            pts = pos[:, so.joints] + np.einsum("tpij,pj->tpi", rot[:, so.joints], so.local)
+            pts = soles[s].world(pos, rot)
             low = pts[..., 1].min(axis=1) - c.floor
             own = sorted((st.start, st.end) for st in c.steps if st.foot == s)
             for a, e in own:

@@ -152,6 +152,11 @@ class Sole:
     part: tuple[str, ...]
     front: np.ndarray
 
+    def world(self, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
+        """The points in the world ``(T, P, 3)`` (BVH axes) from world joint positions
+        ``(T, J, 3)`` and rotations ``(T, J, 3, 3)``."""
+        return pos[:, self.joints] + np.einsum("tpij,pj->tpi", rot[:, self.joints], self.local)
+
     @property
     def ball(self) -> np.ndarray:
         """``(P,)`` bool: the points a foot stands on with its heel lifted — the toe box's

@@ -400,7 +400,7 @@ class FootPlan:
             for _a, b in mask_runs(down):
                 ext[b:b + overlap] = True
             toe[s] = ext & ~heel[s]
-            timeline[s] = ext.copy()
+            timeline[s] = ext  # what the timeline has down (toe[s] is a new array)
             if toe_height is not None:
                 h = np.asarray(toe_height[s], dtype=np.float64)
                 for a, b in mask_runs(ext):
