@@ -15,7 +15,6 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-import torch
 
 from ..errors import TorchTextureError
 from ..motion.feet import find_feet
@@ -83,8 +82,7 @@ def sole_tracks(motion: Motion, feet: Mapping | None = None) -> dict[str, np.nda
     """World positions of each foot's sole points, Z up: ``{side: (T, P, 3)}`` (``x``, ``z``
     horizontal, ``y`` up, as :func:`lowest_point_track` takes them)."""
     skel = motion.skeleton
-    rot, trans = skel.local_transforms(torch.as_tensor(motion.channels, dtype=torch.float64))
-    pos, wrot = (a.numpy() for a in skel.forward_kinematics(rot, trans))
+    pos, wrot = motion.world()
     out = {}
     for side, foot in find_feet(skel, feet).items():
         out[side] = sole(skel, foot).world(pos, wrot)[..., [0, 2, 1]]

@@ -13,7 +13,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
-import torch
 
 from .._signal import moving_average
 from ..motion.soles import flat_foot, sole
@@ -145,7 +144,7 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     landing: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
     liftoff: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
     for m, c in zip(motions, contacts, strict=True):
-        pos, rot = _fk(m)
+        pos, rot = m.world()
         for s in SIDES:
             pts = soles[s].world(pos, rot)
             low = pts[..., 1].min(axis=1) - c.floor
@@ -255,10 +254,3 @@ def _medians(per_k: list[list[float]]) -> tuple[float, ...]:
         out.append(float(np.median(v)))
     return tuple(out)
 
-
-def _fk(m) -> tuple[np.ndarray, np.ndarray]:
-    """World joint positions ``(T, J, 3)`` and rotations ``(T, J, 3, 3)`` of a motion."""
-    skel = m.skeleton
-    rot, trans = skel.local_transforms(torch.as_tensor(m.channels))
-    pos, wrot = skel.forward_kinematics(rot, trans)
-    return pos.numpy(), wrot.numpy()

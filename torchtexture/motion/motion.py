@@ -78,6 +78,14 @@ class Motion:
         with torch.no_grad():
             return self.skeleton.positions(ch).numpy().astype(np.float64)
 
+    def world(self) -> tuple[np.ndarray, np.ndarray]:
+        """World joint positions ``(T, J, 3)`` (m) and rotations ``(T, J, 3, 3)``, float64."""
+        skel = self.skeleton
+        with torch.no_grad():
+            pos, rot = skel.forward_kinematics(*skel.local_transforms(
+                torch.as_tensor(self.channels)))
+        return pos.numpy(), rot.numpy()
+
     def root_positions(self) -> np.ndarray:
         """World position of the root joint ``(T, 3)``."""
         return self.positions()[:, 0]

@@ -343,7 +343,7 @@ class FootPlan:
 
         ``forward`` is the foot axis per side in the ankle frame (default: ankle → toe)."""
         c = detect_contacts(motion, feet=feet)
-        pos, rot = _world(motion)
+        pos, rot = motion.world()
         centre, yaw = {}, {}
         for s, f in c.feet.items():
             centre[s] = 0.5 * (pos[:, f.ankle, :] + pos[:, f.toe, :])[:, [0, 2]]
@@ -648,12 +648,6 @@ def _element_lines(text: str, key: str) -> list[int]:
         out.append(text.count("\n", 0, j) + 1)
         j = end
     return out
-
-
-def _world(motion) -> tuple[np.ndarray, np.ndarray]:
-    skel = motion.skeleton
-    pos, rot = skel.forward_kinematics(*skel.local_transforms(torch.as_tensor(motion.channels)))
-    return pos.numpy(), rot.numpy()
 
 
 def plan_labels_for(labels: np.ndarray, available: Sequence[int]) -> np.ndarray:

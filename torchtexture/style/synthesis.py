@@ -254,9 +254,7 @@ def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> li
         ball[s] = (int(so.joints[so.ball][0]), so.local[so.ball])
     plans = []
     for m, lab in zip(motions, phases, strict=True):
-        rot, trans = skel.local_transforms(torch.as_tensor(m.channels))
-        pos, wrot = skel.forward_kinematics(rot, trans)
-        pos, wrot = pos.numpy(), wrot.numpy()
+        pos, wrot = m.world()
         centre = {s: 0.5 * (pos[:, fd[s].ankle] + pos[:, fd[s].toe])[:, [0, 2]] for s in SIDES}
         yaw = {s: foot_yaw(wrot[:, fd[s].ankle], flat[s].forward) for s in SIDES}
         plans.append(FootPlan.from_timeline(
