@@ -26,6 +26,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -34,6 +35,9 @@ from torchtexture import StyleModel, read_bvh
 from torchtexture.analysis.phases import phase_progress
 from torchtexture.data import cmu_take
 from torchtexture.style.sampler import SamplerTables
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import describe  # noqa: E402  (a script beside this one, not a package)
 
 TAKES = {"35": ("35_01", "35_02"), "131": ("131_01", "131_02")}
 
@@ -161,7 +165,7 @@ def main(argv: list[str] | None = None) -> int:
     takes = [read_bvh(cmu_take(n)) for n in TAKES[args.style]]
     model, fit_s = timed(lambda: StyleModel().fit(takes))
     frames = int(round(args.seconds * model.fps))
-    print(f"torch {torch.__version__}, {torch.get_num_threads()} threads; model: {model}")
+    print(f"{describe()}; model: {model}")
     print(f"fit: {fit_s:.2f} s\n")
     model.sample_tables(1, frames=10, seed=0)  # warm-up (allocator, kernels)
     rows = []

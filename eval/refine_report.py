@@ -52,6 +52,7 @@ from torchtexture.style.plan import PlanError
 from torchtexture.style.refine import RefineParams
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from machine import describe  # noqa: E402
 from style_report import contact_summary as _contact_summary  # noqa: E402  (not a package)
 
 STYLES = {"normal": ("normal walk", ("35_01", "35_02")),
@@ -561,6 +562,7 @@ def heldout_table(h: dict, args) -> str:
 
 def speed_table(rows: list[dict], args) -> str:
     L = ["### Speed: batched sample + refine, normal walk, default plan, 2 CPU cores\n",
+         f"Measured on: {describe()}.\n",
          "| characters × s | wall time (s) | refine (s) | iterations (mean) | converged | "
          "peak RSS (MB) |", "|---|---:|---:|---:|---:|---:|"]
     for r in rows:

@@ -77,6 +77,20 @@ def test_cli_info_text(cmu_path, capsys):
     assert main(["info", str(cmu_path("35_01"))]) == 0
     out = capsys.readouterr().out
     assert out.startswith("35_01") and "cadence" in out and "band 0" in out
+    assert "mm above y = 0" in out
+
+
+def test_summary_reports_the_floor_fit_lowers_a_take_by(summary_35, cmu_path):
+    from torchtexture.analysis.floor import on_floor, standing_floor
+
+    take = read_bvh(cmu_path("35_01")).drop_first_frame()
+    fl = summary_35["standing_floor_m"]
+    assert fl == pytest.approx(standing_floor(take), abs=1e-12)
+    assert 0.004 < fl < 0.012  # CMU 35_01's feet stand 7-8 mm up
+    assert f"{1e3 * fl:.1f} mm above y = 0" in format_summary(summary_35)
+    # a take on its floor reads (nearly) 0, and a take with no frames to judge reads none
+    assert abs(summarize(on_floor(take, fl))["standing_floor_m"]) < 1e-3
+    assert summarize(take.slice(0, 1)).get("standing_floor_m") is None
 
 
 def test_cli_info_json_and_options(cmu_path, capsys):

@@ -12,11 +12,12 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from ..errors import ContactError
+from ..errors import ContactError, TorchTextureError
 from ..motion.bvh import KNOWN_SCALES
 from ..motion.features import FeatureSpec
 from ..motion.motion import Motion, has_reference_frame
 from .bands import DEFAULT_WAVELET, band_energy, decompose, max_bands
+from .floor import standing_floor
 from .phases import PHASE_NAMES, ContactParams, detect_contacts, step_statistics
 
 
@@ -129,6 +130,7 @@ def _contacts_summary(m: Motion, feet: Mapping | None, params: ContactParams | N
         "feet": {s: {"ankle": names[f.ankle], "toe": names[f.toe], "tip": names[f.tip]}
                  for s, f in c.feet.items()},
         "floor_m": c.floor,
+        "standing_floor_m": _standing_floor(m, feet),
         "steps": {s: sum(1 for x in c.steps if x.foot == s) for s in ("left", "right")},
         "step_length_m": nan_none["step_length_mean"],
         "step_length_std_m": nan_none["step_length_std"],
@@ -137,6 +139,16 @@ def _contacts_summary(m: Motion, feet: Mapping | None, params: ContactParams | N
         "cadence_steps_per_min": nan_none["cadence"],
         "phases": phases,
     }
+
+
+def _standing_floor(m: Motion, feet: Mapping | None) -> float | None:
+    """:func:`~torchtexture.analysis.floor.standing_floor` of the take at its own rate (what
+    ``StyleModel(floor="auto")`` lowers it by, there measured at the model's rate), or
+    ``None`` where it cannot be found (fewer than 2 frames)."""
+    try:
+        return float(standing_floor(m, feet))
+    except (TorchTextureError, ValueError):
+        return None
 
 
 def _bands_summary(m: Motion, bands: int | None) -> dict:
@@ -194,6 +206,11 @@ def format_summary(s: Mapping) -> str:
                      f"{_fmt(s['step_length_m'])} ± {_fmt(s['step_length_std_m'])} m; cadence "
                      f"{_fmt(s['cadence_steps_per_min'], '.0f')} steps/min "
                      f"({_fmt(s['step_time_s'])} ± {_fmt(s['step_time_std_s'])} s per step)")
+        fl = s.get("standing_floor_m")
+        if fl is not None:
+            row("floor", f"the still feet stand {1e3 * fl:.1f} mm above y = 0 (median lowest "
+                         "sole point; fit lowers each take to its floor, measured at the "
+                         "model's rate)")
         first = True
         for name, p in s["phases"].items():
             mean = "cut by the take's ends" if p["mean_s"] is None else \
