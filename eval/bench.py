@@ -131,7 +131,7 @@ def export_bench(args: argparse.Namespace) -> None:
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
     names = ("fit", "sample+refine", "check", "write", "preview")
     print(f"crowd export, {args.seconds:g} s walkers, batch {args.batch}, refinement "
-          f"{args.iterations or 'default'} iterations, {torch.get_num_threads()} threads:\n")
+          f"{args.iterations or 'default'} iterations; {describe()}:\n")
     print("| characters | " + " | ".join(f"{s} s" for s in names)
           + " | total s | s per character | peak RSS (MB) |")
     print("|---:|" + "---:|" * (len(names) + 3))

@@ -13,7 +13,7 @@ from torchtexture import StyleModel
 from torchtexture.analysis.floor import sole_tracks
 from torchtexture.analysis.phases import find_feet, phase_progress
 from torchtexture.motion.features import RootStart
-from torchtexture.motion.limbs import Limbs, limb_kinematics
+from torchtexture.motion.limbs import Limbs, limb_kinematics, limb_points
 from torchtexture.motion.soles import SoleParams, flat_foot, sole
 from torchtexture.physics import build_humanoid, check, mujoco_to_bvh, replay
 from torchtexture.physics.replay import box_corners
@@ -139,6 +139,42 @@ def test_limb_fk_matches_full_fk_with_start_and_root_correction(model):
     np.testing.assert_allclose(got.numpy(), want, atol=1e-9)
 
 
+def test_feet_pull_on_the_root_height_through_a_detached_path(model):
+    """Refinement reads the root's path from a detached table (the path moves through the root
+    offset only); the root's height must still answer to the feet. (It did not: the height was
+    read from the detached table too, so the pelvis could not sink to reach a footfall, and
+    the funky walk missed footfalls by up to 10 cm with its legs straight.)"""
+    spec = model.spec_
+    prob = model.refine_problem(FAST.window)
+    joints, local = prob.geom.points()
+    table = model.sample_tables(1, seconds=1, seed=0)[0].sum(1)[0].double()  # (T, D)
+    x = table.clone().requires_grad_(True)
+    pts = limb_points(spec, prob.geom.limbs, x, 30.0, joints, torch.as_tensor(local),
+                      path_table=x.detach())  # (T, Q, 3)
+    pts[..., 1].sum().backward()
+    h = spec.column("root.height")
+    # every point (the root and each sole point) moves one for one with the root's height
+    np.testing.assert_allclose(x.grad[:, h].numpy(), float(pts.shape[-2]), rtol=1e-9)
+    path_cols = [spec.column(n) for n in ("root.forward_velocity", "root.side_velocity",
+                                          "root.yaw_rate")]
+    assert float(x.grad[:, path_cols].abs().max()) == 0.0  # the path stays detached
+
+
+def test_the_root_height_takes_short_steps(model):
+    """``height_step`` scales the root height's steps in the main loop: 0 keeps it as sampled
+    (the last pass never moves it), the default moves it less than full steps do."""
+    h = model.spec_.column("root.height")
+
+    def moved(step: float) -> float:
+        syn = model.synthesize(1, seconds=2, seed=2, refine=True,
+                               refine_params=replace(FAST, height_step=step))
+        return float((syn.bands - syn.raw_bands)[..., h].abs().mean())
+
+    full = moved(1.0)
+    assert full > 0 and moved(0.0) < 1e-4 * full  # float32 refinement: raw to ~1e-7
+    assert 0.05 * full < moved(FAST.height_step) < 0.8 * full
+
+
 def test_sole_points_are_the_humanoids_foot_box_corners(walk_35_01):
     take = walk_35_01.slice(1, 40)
     skel = take.skeleton
@@ -223,6 +259,10 @@ def test_refinement_refuses_bad_offset_levels_and_steps(model):
         with pytest.raises(ValueError, match="upper_step"):
             model.synthesize(1, seconds=1, refine=True,
                              refine_params=RefineParams(upper_step=step))
+    for step in (-0.1, float("inf")):
+        with pytest.raises(ValueError, match="height_step"):
+            model.synthesize(1, seconds=1, refine=True,
+                             refine_params=RefineParams(height_step=step))
     for lm in (-0.1, 1.5, float("nan")):
         with pytest.raises(ValueError, match="landing_min"):
             model.synthesize(1, seconds=1, refine=True,

@@ -65,8 +65,9 @@ def limb_kinematics(spec: FeatureSpec, limbs: Limbs, table: torch.Tensor, fps: f
             and heading (rad) per frame.
         start_pose: optional ``(..., 3)`` per-take start ``(x, z, heading rad)`` of the root
             path (instead of ``start``, for a batch whose takes start in different places).
-        path_table: optional table the root path is integrated from instead of ``table``
-            (e.g. ``table.detach()``, so that the path moves only through ``root_offset``).
+        path_table: optional table the root's planar path and heading are integrated from
+            instead of ``table`` (e.g. ``table.detach()``, so that the path moves only
+            through ``root_offset``); the root's height is always ``table``'s.
 
     Same values as :meth:`FeatureSpec.positions` on those joints (tested).
     """
@@ -117,9 +118,12 @@ def _root_placement(spec: FeatureSpec, table: torch.Tensor, fps: float, start: R
                     root_offset: torch.Tensor | None, start_pose: torch.Tensor | None,
                     path_table: torch.Tensor | None) -> tuple[torch.Tensor, torch.Tensor]:
     """The root's world position ``(..., T, 3)`` and heading ``(..., T)`` (rad): the path
-    integrated from ``path_table`` (default ``table``), turned and moved to ``start_pose``,
-    plus ``root_offset`` (see :func:`limb_kinematics`)."""
+    integrated from ``path_table`` (default ``table``; the height always ``table``'s), turned
+    and moved to ``start_pose``, plus ``root_offset`` (see :func:`limb_kinematics`)."""
     root_pos, heading = spec.root_path(table if path_table is None else path_table, fps, start)
+    if path_table is not None:  # the path is path_table's; the root's height stays table's
+        height = spec.full_columns(table, [0])[..., 0]
+        root_pos = torch.stack([root_pos[..., 0], height, root_pos[..., 2]], dim=-1)
     if start_pose is not None:
         sp = start_pose.to(root_pos.dtype)
         c, s_ = torch.cos(sp[..., 2:3]), torch.sin(sp[..., 2:3])  # (..., 1)

@@ -69,6 +69,15 @@ class RefineParams:
             0.5, 0.673 at 0.35, 0.676 at 0.25, raw 0.666). Longer steps smooth more of a
             glitchy style's top band (the funky walk's per angle: 10.7× real at 1.0, 20× at
             0.35, 23× at 0.25, raw 22×).
+        height_step: the root height's Adam steps in the main loop, as a fraction of the
+            other DOFs'. The feet reach their plan partly by lowering the pelvis (the funky
+            walk's samples stand 2–4 cm too high for their plans' steps: with the height
+            frozen, its legs were straight at the footfalls they missed). At full steps the
+            pelvis also sinks where bending the legs would do, to the same height in every
+            walk: the normal walk's straight-plan diversity 0.654 at 1.0, 0.663 at 0.3, 0.669
+            at 0.2 (raw 0.664); the funky walk's worst straight / circle footfall 16 / 9 mm at
+            1.0, 22 / 38 mm at 0.2 (100 / 67 mm when the feet's pull on the height was lost
+            in the kinematics, which read the root's height from the detached path table).
         lr: first Adam step, in band-std units (the root offset: in units of 5 cm);
             lr_end: the last.
         soft, smooth, path: weights of the style, smoothness and root-path terms.
@@ -126,6 +135,7 @@ class RefineParams:
     min_iterations: int = 30
     final_iterations: int = 15
     upper_step: float = 0.35
+    height_step: float = 0.2
     lr: float = 0.05
     lr_end: float = 0.02
     soft: float = 1.0
@@ -510,6 +520,8 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         raise ValueError(f"offset_levels must be frame counts ≥ 1, got {p.offset_levels!r}")
     if not (math.isfinite(p.upper_step) and p.upper_step >= 0):
         raise ValueError(f"upper_step must be a finite fraction ≥ 0, got {p.upper_step!r}")
+    if not (math.isfinite(p.height_step) and p.height_step >= 0):
+        raise ValueError(f"height_step must be a finite fraction ≥ 0, got {p.height_step!r}")
     if not (math.isfinite(p.landing_min) and 0 <= p.landing_min <= 1):
         raise ValueError(f"landing_min must be a fraction in [0, 1], got {p.landing_min!r}")
     offs = [torch.zeros(B, (T - 1) // s_ + 2 if s_ > 1 else T, 3, dtype=dtype,
@@ -625,6 +637,9 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
 
     # ----------------------------------------------------------------- main loop
     opt = RowAdam([z_low, *offs], lr=p.lr, betas=p.betas, eps=p.eps)
+    # the root's height (the only root DOF the main loop moves) takes shorter steps
+    height_cols = torch.nonzero(prob.root_dofs[lower]).flatten()
+    short_height = p.height_step != 1.0 and len(height_cols) > 0
     active = torch.ones(B, dtype=torch.bool)
     iters = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=bool)
@@ -643,7 +658,14 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
                     p.smooth * tm["smooth"] + p.path * tm["path"])
         opt.zero_grad()
         per_char.sum().backward()  # a stopped character is not computed: its gradient is 0
+        if short_height:
+            with torch.no_grad():
+                h_before = z_low[..., height_cols].clone()
         opt.step()
+        if short_height:
+            with torch.no_grad():
+                z_low[..., height_cols] = h_before.lerp_(z_low[..., height_cols],
+                                                         p.height_step)
         iters[active.numpy()] += 1
         row = record("main", i, tm, w_hard)
         bar.update(1)
