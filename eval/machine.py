@@ -1,8 +1,8 @@
 """What machine a speed figure was measured on: one line for the benchmarks' tables.
 
-The same code ran 100 characters × 10 s in 28–30 s on one 2-core machine and in 48–50 s on
-another (an AMD EPYC with AVX2, where torch's MKL kernels run slower); a time means little
-without the processor it was taken on.
+The same code ran 100 characters × 10 s in 28–30 s on one 2-core machine and in 46 s on
+another (an AMD EPYC with AVX2): a time means little without the processor it was taken on.
+"cores" counts the logical CPUs this process may run on.
 """
 
 from __future__ import annotations

@@ -561,7 +561,7 @@ def heldout_table(h: dict, args) -> str:
 
 
 def speed_table(rows: list[dict], args) -> str:
-    L = ["### Speed: batched sample + refine, normal walk, default plan, 2 CPU cores\n",
+    L = ["### Speed: batched sample + refine, normal walk, default plan\n",
          f"Measured on: {describe()}.\n",
          "| characters × s | wall time (s) | refine (s) | iterations (mean) | converged | "
          "peak RSS (MB) |", "|---|---:|---:|---:|---:|---:|"]

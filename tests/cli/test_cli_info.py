@@ -77,7 +77,7 @@ def test_cli_info_text(cmu_path, capsys):
     assert main(["info", str(cmu_path("35_01"))]) == 0
     out = capsys.readouterr().out
     assert out.startswith("35_01") and "cadence" in out and "band 0" in out
-    assert "mm above y = 0" in out
+    assert "still feet at y = +" in out
 
 
 def test_summary_reports_the_floor_fit_lowers_a_take_by(summary_35, cmu_path):
@@ -86,11 +86,28 @@ def test_summary_reports_the_floor_fit_lowers_a_take_by(summary_35, cmu_path):
     take = read_bvh(cmu_path("35_01")).drop_first_frame()
     fl = summary_35["standing_floor_m"]
     assert fl == pytest.approx(standing_floor(take), abs=1e-12)
-    assert 0.004 < fl < 0.012  # CMU 35_01's feet stand 7-8 mm up
-    assert f"{1e3 * fl:.1f} mm above y = 0" in format_summary(summary_35)
-    # a take on its floor reads (nearly) 0, and a take with no frames to judge reads none
+    assert 0.004 < fl < 0.012  # CMU 35_01's still feet stand 6.8 mm up at 120 Hz
+    assert f"still feet at y = +{1e3 * fl:.1f} mm" in format_summary(summary_35)
+    # a take on its floor reads (nearly) 0, one lowered below it a negative height
     assert abs(summarize(on_floor(take, fl))["standing_floor_m"]) < 1e-3
-    assert summarize(take.slice(0, 1)).get("standing_floor_m") is None
+    low = summarize(on_floor(take, fl + 0.003))
+    assert low["standing_floor_m"] == pytest.approx(-0.003, abs=1e-3)
+    assert "still feet at y = -3.0 mm" in format_summary(low)
+
+
+def test_summary_without_a_floor_prints_none(summary_35, monkeypatch):
+    """Where the floor cannot be found the JSON says None and the text leaves the line out."""
+    import torchtexture.analysis.info as info
+    from torchtexture.analysis.floor import FloorError
+
+    def fails(*_a, **_k):
+        raise FloorError("take 't' has 1 frame: finding its floor needs at least 2")
+
+    monkeypatch.setattr(info, "standing_floor", fails)
+    assert info._standing_floor(None, None) is None
+    s = dict(summary_35, standing_floor_m=None)
+    text = format_summary(s)
+    assert "still feet" not in text and "cadence" in text
 
 
 def test_cli_info_json_and_options(cmu_path, capsys):

@@ -208,8 +208,8 @@ def format_summary(s: Mapping) -> str:
                      f"({_fmt(s['step_time_s'])} ± {_fmt(s['step_time_std_s'])} s per step)")
         fl = s.get("standing_floor_m")
         if fl is not None:
-            row("floor", f"the still feet stand {1e3 * fl:.1f} mm above y = 0 (median lowest "
-                         "sole point; fit lowers each take to its floor, measured at the "
+            row("floor", f"still feet at y = {1e3 * fl:+.1f} mm (median lowest sole point, at "
+                         "this rate; fit moves each take onto its floor, measured at the "
                          "model's rate)")
         first = True
         for name, p in s["phases"].items():

@@ -70,14 +70,15 @@ class RefineParams:
             glitchy style's top band (the funky walk's per angle: 10.7× real at 1.0, 20× at
             0.35, 23× at 0.25, raw 22×).
         height_step: the root height's Adam steps in the main loop, as a fraction of the
-            other DOFs'. The feet reach their plan partly by lowering the pelvis (the funky
-            walk's samples stand 2–4 cm too high for their plans' steps: with the height
-            frozen, its legs were straight at the footfalls they missed). At full steps the
-            pelvis also sinks where bending the legs would do, to the same height in every
-            walk: the normal walk's straight-plan diversity 0.654 at 1.0, 0.663 at 0.3, 0.669
-            at 0.2 (raw 0.664); the funky walk's worst straight / circle footfall 16 / 9 mm at
-            1.0, 22 / 38 mm at 0.2 (100 / 67 mm when the feet's pull on the height was lost
-            in the kinematics, which read the root's height from the detached path table).
+            other DOFs' (the last pass never moves it). The feet reach their plan partly by
+            lowering the pelvis: the funky walk's samples stand 2–4 cm too high for their
+            plans' steps, and while the kinematics read the height from the detached path
+            table (so no foot could pull on it) its legs were straight at the footfalls it
+            missed (251 / 194 / 468 / 175 missed on timeline / straight / circle / in-place;
+            12 / 5 / 10 / 1 at full steps, 17 / 13 / 14 / 6 at 0.15). At full steps every
+            normal walk's pelvis also sinks to the one height its plan allows, the same in
+            every walk: the straight plan's diversity 0.654 at 1.0, 0.662 at 0.2, 0.665 at
+            0.15 (raw 0.664).
         lr: first Adam step, in band-std units (the root offset: in units of 5 cm);
             lr_end: the last.
         soft, smooth, path: weights of the style, smoothness and root-path terms.
@@ -135,7 +136,7 @@ class RefineParams:
     min_iterations: int = 30
     final_iterations: int = 15
     upper_step: float = 0.35
-    height_step: float = 0.2
+    height_step: float = 0.15
     lr: float = 0.05
     lr_end: float = 0.02
     soft: float = 1.0
@@ -637,8 +638,9 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
 
     # ----------------------------------------------------------------- main loop
     opt = RowAdam([z_low, *offs], lr=p.lr, betas=p.betas, eps=p.eps)
-    # the root's height (the only root DOF the main loop moves) takes shorter steps
-    height_cols = torch.nonzero(prob.root_dofs[lower]).flatten()
+    # the root's height takes shorter steps
+    height_cols = torch.as_tensor([k for k, d in enumerate(lower.tolist())
+                                   if prob.spec.dof_names[d] == "root.height"], dtype=torch.int64)
     short_height = p.height_step != 1.0 and len(height_cols) > 0
     active = torch.ones(B, dtype=torch.bool)
     iters = np.zeros(B, dtype=np.int64)
