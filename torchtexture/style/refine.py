@@ -46,7 +46,7 @@ from tqdm.auto import tqdm
 
 from .._heap import keep_freed_memory
 from ..analysis.gait import GaitStats
-from ..motion.features import FeatureSpec
+from ..motion.features import ROOT_DERIVED, FeatureSpec
 from ..motion.limbs import Limbs, limb_points
 from ..motion.soles import FlatFoot, Sole
 from .adam import RowAdam
@@ -640,7 +640,8 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     opt = RowAdam([z_low, *offs], lr=p.lr, betas=p.betas, eps=p.eps)
     # the root's height takes shorter steps
     height_cols = torch.as_tensor([k for k, d in enumerate(lower.tolist())
-                                   if prob.spec.dof_names[d] == "root.height"], dtype=torch.int64)
+                                   if prob.spec.dof_names[d] == ROOT_DERIVED[0]],
+                                  dtype=torch.int64)
     short_height = p.height_step != 1.0 and len(height_cols) > 0
     active = torch.ones(B, dtype=torch.bool)
     iters = np.zeros(B, dtype=np.int64)
@@ -662,7 +663,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         per_char.sum().backward()  # a stopped character is not computed: its gradient is 0
         if short_height:
             with torch.no_grad():
-                h_before = z_low[..., height_cols].clone()
+                h_before = z_low[..., height_cols]  # indexing by a tensor copies
         opt.step()
         if short_height:
             with torch.no_grad():
