@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--export-only", action="store_true", help="only the crowd export")
     p.add_argument("--iterations", type=int, default=None,
                    help="refinement iterations of the crowd export (default: the default)")
-    p.add_argument("--batch", type=int, default=50, help="crowd export batch (default 50)")
+    p.add_argument("--batch", type=int, default=100, help="crowd export batch (default 100)")
     p.add_argument("--export-one", type=int, default=None, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.export_one is not None:

@@ -76,8 +76,7 @@ def refine_params(iterations: int | None) -> RefineParams:
     p = RefineParams()
     if iterations is None:
         return p
-    return replace(p, iterations=iterations, min_iterations=min(p.min_iterations, iterations),
-                   final_iterations=min(p.final_iterations, iterations))
+    return replace(p.capped(iterations), final_iterations=min(p.final_iterations, iterations))
 
 
 def synthesize(model: StyleModel, kind: str, n: int, seconds: float, params: RefineParams,

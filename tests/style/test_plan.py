@@ -202,6 +202,11 @@ def test_from_motion_finds_the_takes_steps(model, walk_35_01):
                      strict=True):
         assert f.foot == st.foot and f.start == st.start and f.end == st.end
         assert np.linalg.norm(f.position - st.position[[0, 2]]) < 0.05
+    from torchtexture.analysis.floor import standing_floor
+
+    # the plan stands where the take's soles do, not at the detector's toe-tip percentile
+    assert plan.floor == pytest.approx(standing_floor(take), abs=1e-9)
+    assert FootPlan.from_motion(take, floor=0.25).floor == 0.25
 
 
 def test_json_round_trip(model, tmp_path):

@@ -306,13 +306,35 @@ def test_refinement_is_deterministic_and_per_character(model, refined):
     assert torch.equal(alone.root_offset[0], refined.root_offset[1])
 
 
-def test_refinement_reports_what_it_cannot_reach(model):
+def _unreachable_plan(model):
     plan = model.plan("straight", steps=6, seed=0)
     ff = list(plan.footfalls)
     f = ff[3]
     ff[3] = type(f)(f.foot, f.start, f.heel_off, f.end, f.position + np.array([0.0, 0.6]),
                     f.heading)  # 60 cm further than the step before allows
-    bad = type(plan)(tuple(ff), plan.frames, plan.fps, plan.floor, plan.path, "bad")
+    return type(plan)(tuple(ff), plan.frames, plan.fps, plan.floor, plan.path, "bad")
+
+
+def test_a_walker_short_of_its_feet_takes_the_extra_steps_and_no_more(model):
+    """The main loop's schedule, then up to ``extra_iterations`` more for a character not yet
+    within tolerance; ``capped`` (``--iterations``) cuts both."""
+    bad = _unreachable_plan(model)
+    p = RefineParams(iterations=40, extra_iterations=25, min_iterations=10, final_iterations=2)
+    res = model.synthesize(1, plan=bad, refine=True, refine_params=p).refinement
+    assert int(res.iterations[0]) == 65 and not res.converged[0]
+    main = [h for h in res.history if h["stage"] == "main"]
+    assert len(main) == 65 and main[-1]["hard_weight"] == main[39]["hard_weight"]
+    cut = model.synthesize(1, plan=bad, refine=True, refine_params=p.capped(30)).refinement
+    assert int(cut.iterations[0]) == 30
+    assert p.capped(None) is p
+    for n in (-1, 1.5):
+        with pytest.raises(ValueError, match="extra_iterations"):
+            model.synthesize(1, seconds=1, refine=True,
+                             refine_params=RefineParams(extra_iterations=n))
+
+
+def test_refinement_reports_what_it_cannot_reach(model):
+    bad = _unreachable_plan(model)
     with pytest.warns(UserWarning, match="missed their targets"):
         model.sample(1, plan=bad, refine=True, refine_params=FAST)
     syn = model.synthesize(1, plan=bad, refine=True, refine_params=FAST)

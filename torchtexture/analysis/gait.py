@@ -16,6 +16,7 @@ import numpy as np
 
 from .._signal import moving_average
 from ..motion.soles import flat_foot, sole
+from .floor import standing_floor
 from .phases import (
     BOTH_FLAT,
     LEFT_FLAT,
@@ -52,7 +53,8 @@ class GaitStats:
         leg_length: hip to sole, the longest distance a foot can be from the hip (m).
         swing_height: ``(SWING_BINS,)`` how high a swinging foot's lowest sole point is
             through its swing (toe off → heel strike, in equal bins of progress): the 60th
-            percentile over the takes' swings, metres above the take's floor.
+            percentile over the takes' swings, metres above the floor its feet stand on
+            (:func:`~torchtexture.analysis.floor.standing_floor`).
         landing_reach, liftoff_reach: up to ``(LANDING_FRAMES,)`` how far (m,
             horizontally) the sole point that touches down first is from where it lands
             ``k = 1, 2, …`` frames before (the one that lifts off last, ``k`` frames after it
@@ -145,9 +147,14 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     liftoff: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
     for m, c in zip(motions, contacts, strict=True):
         pos, rot = m.world()
+        # heights above the floor the take's sole points stand on (what refinement pins them
+        # to and the check measures from), not the contact detector's reference, a low
+        # percentile of the toe tips' height: 5-6 mm above it in the CMU normal walks, 5-7 cm
+        # under it in the funky walks, whose swings it had read 5-7 cm too high
+        ground = standing_floor(m, feet)
         for s in SIDES:
             pts = soles[s].world(pos, rot)
-            low = pts[..., 1].min(axis=1) - c.floor
+            low = pts[..., 1].min(axis=1) - ground
             own = sorted((st.start, st.end) for st in c.steps if st.foot == s)
             for a, e in own:
                 # only whole footfalls: one the take starts or ends in is left out of both

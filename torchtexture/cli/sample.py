@@ -36,7 +36,8 @@ def add_plan_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--cadence", type=float, default=None,
                    help="steps per minute (default: the style's, drawn per step)")
     p.add_argument("--iterations", type=int, default=None,
-                   help="most Adam steps of the refinement (default 200)")
+                   help="most Adam steps of the refinement's main loop (default: 150, and up to "
+                        "350 more for walkers whose feet are not yet within 2.5 mm)")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -81,9 +82,7 @@ def plans_from_args(model, args: argparse.Namespace, n: int, seed_of=None) -> li
 def refine_params_from_args(args: argparse.Namespace):
     from ..style.refine import RefineParams
 
-    return RefineParams() if args.iterations is None else RefineParams(
-        iterations=args.iterations, min_iterations=min(RefineParams().min_iterations,
-                                                       args.iterations))
+    return RefineParams().capped(args.iterations)
 
 
 def run(args: argparse.Namespace) -> int:

@@ -162,16 +162,13 @@ def load_source(source: Source | Sequence[Source]) -> tuple[StyleModel | None, l
 
 def refine_params(iterations: int | None) -> RefineParams:
     """What ``torchtexture sample --iterations`` runs (the default without)."""
-    if iterations is None:
-        return RefineParams()
-    return RefineParams(iterations=int(iterations),
-                        min_iterations=min(RefineParams().min_iterations, int(iterations)))
+    return RefineParams().capped(iterations)
 
 
 # ---------------------------------------------------------------------------- export
 def export(source: Source | Sequence[Source], out: str | os.PathLike, n: int = 50,
            seconds: float = 10.0, layout: str = "grid", spacing: float = 1.5,
-           plan: str = "straight", seed: int = 0, force: bool = False, batch: int = 50,
+           plan: str = "straight", seed: int = 0, force: bool = False, batch: int = 100,
            progress: bool = True, iterations: int | None = None, radius: float = 3.0,
            area: float | None = None, preview: bool = True, gif_seconds: float = 3.0,
            plan_options: dict | None = None, timings: dict | None = None,

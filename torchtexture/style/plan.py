@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from .._files import atomic_write_text
+from ..analysis.floor import standing_floor
 from ..analysis.gait import GaitStats, foot_yaw
 from ..analysis.phases import (
     BOTH_FLAT,
@@ -339,7 +340,10 @@ class FootPlan:
     @classmethod
     def from_motion(cls, motion, feet: Mapping | None = None, floor: float | None = None,
                     forward: Mapping[str, np.ndarray] | None = None) -> FootPlan:
-        """A take's own footfalls, from the contact detector (``floor`` default: its floor).
+        """A take's own footfalls, from the contact detector (``floor`` default: the floor its
+        feet stand on, :func:`~torchtexture.analysis.floor.standing_floor`, what refinement
+        and ``check --floor auto`` measure from; not the detector's own reference, the toe
+        tips' low percentile, which lies 5-7 cm under the funky walks' soles).
 
         ``forward`` is the foot axis per side in the ankle frame (default: ankle → toe)."""
         c = detect_contacts(motion, feet=feet)
@@ -353,7 +357,8 @@ class FootPlan:
                     motion.skeleton.offsets[f.tip]
             yaw[s] = foot_yaw(rot[:, f.ankle], np.asarray(axis, float))
         return cls.from_contacts(c.heel, c.toe, centre, yaw, motion.fps,
-                                 c.floor if floor is None else floor, motion.name)
+                                 standing_floor(motion, feet) if floor is None else floor,
+                                 motion.name)
 
     @classmethod
     def from_timeline(cls, labels: np.ndarray, centre: Mapping[str, np.ndarray],

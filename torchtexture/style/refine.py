@@ -38,7 +38,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import torch
@@ -59,7 +59,11 @@ class RefineParams:
     """Weights and schedule of the refinement (lengths in metres).
 
     Attributes:
-        iterations: most Adam steps of the main loop.
+        iterations: Adam steps of the main loop's schedule (the hard weight's ramp, the
+            learning rate's decay).
+        extra_iterations: steps after it, at the schedule's last learning rate and hard
+            weight, of the characters not yet within ``tolerance`` (a stopped character is
+            not computed, so these cost in proportion to the characters still moving).
         min_iterations: steps before a character may stop.
         final_iterations: steps of the last pass (free leg and upper body).
         upper_step: the upper body's Adam steps in the last pass, as a fraction of the free
@@ -133,6 +137,7 @@ class RefineParams:
     """
 
     iterations: int = 150
+    extra_iterations: int = 350
     min_iterations: int = 30
     final_iterations: int = 15
     upper_step: float = 0.35
@@ -161,6 +166,15 @@ class RefineParams:
     eps: float = 1e-8
     offset_levels: tuple[int, ...] = (1, 4, 16, 64)
 
+    def capped(self, iterations: int | None) -> RefineParams:
+        """These parameters with the main loop cut at ``iterations`` steps, extra ones
+        included (``torchtexture sample --iterations``); ``None``: unchanged."""
+        if iterations is None:
+            return self
+        n = int(iterations)
+        return replace(self, iterations=n, extra_iterations=0,
+                       min_iterations=min(self.min_iterations, n))
+
 
 @dataclass(frozen=True)
 class FootfallFit:
@@ -184,7 +198,8 @@ class RefineResult:
         root_offset: ``(B, T, 3)`` root correction added to the integrated path: ``x``, ``z``
             (m) and heading (rad).
         iterations: ``(B,)`` main-loop steps each character took.
-        converged: ``(B,)`` bool, met ``tolerance`` before ``iterations`` ran out.
+        converged: ``(B,)`` bool, met ``tolerance`` before the main loop ran out (extra
+            iterations included).
         footfalls: per character, one :class:`FootfallFit` per footfall.
         history: per step of both loops, the mean of every term (and the worst pinned point)
             over the characters still moving at that step.
@@ -647,12 +662,18 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     iters = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=bool)
     n_ramp = max(1, int(p.ramp * p.iterations))
+    if not (isinstance(p.extra_iterations, int) and p.extra_iterations >= 0):
+        raise ValueError(f"extra_iterations must be a whole number ≥ 0, got "
+                         f"{p.extra_iterations!r}")
     bar = tqdm(total=p.iterations + p.final_iterations, desc="refining", unit="step",
                disable=not show_progress, leave=False)
-    for i in range(p.iterations):
+    for i in range(p.iterations + p.extra_iterations):
+        if i == p.iterations:  # the stragglers' extra steps: the bar grows to show them
+            bar.total += p.extra_iterations
+            bar.refresh()
         frac = min(1.0, i / n_ramp)
         w_hard = p.hard[0] * (p.hard[1] / p.hard[0]) ** frac
-        lr = p.lr * (p.lr_end / p.lr) ** (i / max(1, p.iterations - 1))
+        lr = p.lr * (p.lr_end / p.lr) ** (min(i, p.iterations - 1) / max(1, p.iterations - 1))
         opt.lr = lr
         # only the characters still moving are computed; the others keep their values
         sel = None if bool(active.all()) else torch.nonzero(active).flatten()
