@@ -103,6 +103,28 @@ def test_from_timeline_reads_footfalls_from_phases():
     assert r.heading == pytest.approx(0.1)
 
 
+def test_from_timeline_closes_short_flights_with_the_foot_down_before():
+    """A flight of at most ``max_flight`` frames between footfalls: the foot down before it
+    stays down on its toe until the other strikes; longer ones, and one the timeline starts
+    with, stay flights."""
+    from torchtexture.analysis.phases import FLIGHT
+
+    lab = np.array([FLIGHT] * 2 + [RIGHT_FLAT] * 8 + [RIGHT_TOE] * 3 + [FLIGHT] * 3
+                   + [LEFT_FLAT] * 9 + [LEFT_TOE] * 4 + [FLIGHT] * 6 + [RIGHT_FLAT] * 6)
+    T = len(lab)
+    centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
+    yaw = {"left": np.zeros(T), "right": np.zeros(T)}
+    plan = FootPlan.from_timeline(lab, centre, yaw, 30.0, max_flight=4)
+    r, left, r2 = plan.footfalls
+    assert (r.foot, r.start, r.heel_off, r.end) == ("right", 2, 10, 16)  # toe down 13..15
+    assert (left.foot, left.start, left.end) == ("left", 16, 29)  # the 6-frame flight stays
+    assert r2.start == 35
+    heel, toe = plan.contacts()
+    assert not (heel["left"] | toe["left"] | heel["right"] | toe["right"])[:2].any()
+    plain = FootPlan.from_timeline(lab, centre, yaw, 30.0)
+    assert plain.footfalls[0].end == 13
+
+
 def test_from_timeline_lifts_a_heel_the_sample_lifts():
     """A heel rising over 1 cm in the second half of its flat part rolls the foot onto its toe
     from there on: one footfall still, flat for less long; a rise in the first half (landing)
@@ -326,3 +348,10 @@ def test_timeline_plans_leave_no_frame_without_a_foot_down_where_the_timeline_ha
         want = lab[:plan.frames] != FLIGHT
         lost.append((want & ~down).sum() / want.sum())
     assert max(lost) < 0.03, lost
+    # and its short flights are closed: a walk's plan has a foot down on every frame but at
+    # its ends (the funky walk's takes' flights are a foot gliding on the floor)
+    for plan in plans:
+        heel, toe = plan.contacts()
+        down = heel["left"] | toe["left"] | heel["right"] | toe["right"]
+        inner = np.flatnonzero(down)
+        assert down[inner[0]:inner[-1] + 1].all()

@@ -29,7 +29,9 @@ from .phases import (
 
 SIDES = ("left", "right")
 SWING_BINS = 10
-SWING_PERCENTILE = 60.0
+# a swinging foot's least height: this percentile of the takes' (the funky walk's timeline
+# plans skate ratio 0.27 at 60, 0.14 at 75, its takes 0.222; the normal walk's 0.51 -> 0.46)
+SWING_PERCENTILE = 75.0
 LANDING_FRAMES = 5
 FOOT_LABELS = {"left": (LEFT_FLAT, LEFT_TOE, BOTH_FLAT), "right": (RIGHT_FLAT, RIGHT_TOE,
                                                                     BOTH_FLAT)}
@@ -52,7 +54,7 @@ class GaitStats:
         speed: mean forward speed of the root (m/s).
         leg_length: hip to sole, the longest distance a foot can be from the hip (m).
         swing_height: ``(SWING_BINS,)`` how high a swinging foot's lowest sole point is
-            through its swing (toe off → heel strike, in equal bins of progress): the 60th
+            through its swing (toe off → heel strike, in equal bins of progress): the 75th
             percentile over the takes' swings, metres above the floor its feet stand on
             (:func:`~torchtexture.analysis.floor.standing_floor`).
         landing_reach, liftoff_reach: up to ``(LANDING_FRAMES,)`` how far (m,

@@ -367,7 +367,7 @@ class FootPlan:
                       heel_height: Mapping[str, np.ndarray] | None = None,
                       heel_lift: float = 0.01,
                       toe_height: Mapping[str, np.ndarray] | None = None,
-                      toe_lift: float = 0.04) -> FootPlan:
+                      toe_lift: float = 0.04, max_flight: int = 0) -> FootPlan:
         """Footfalls from a phase timeline (e.g. a raw sample's) and where its feet are.
 
         A foot is down with its heel in its own flat phase (and "both flat"), on its toe in its
@@ -377,7 +377,12 @@ class FootPlan:
         the sample's own heel leaves the floor, not only when its phase says so. With
         ``toe_height``, a footfall ends where its toe rises more than ``toe_lift`` above the
         lowest it was in the footfall: the sample has pushed off — but never so as to leave
-        no foot down where the timeline has one down.
+        no foot down where the timeline has one down. A run of at most ``max_flight`` frames
+        with no foot down between two footfalls is closed: the foot down before it stays
+        down on its toe until the other strikes, as in the walking plans (the funky walk's
+        timelines have 1-7-frame flights, 6 % of their frames; its takes' "flight" frames are
+        a foot gliding on the floor, which pinned feet cannot do and swinging ones float
+        over).
 
         Args:
             labels: ``(T,)`` phase labels.
@@ -421,6 +426,14 @@ class FootPlan:
             none = ~(heel["left"] | toe["left"] | heel["right"] | toe["right"])
             for s in SIDES:
                 toe[s] |= none & timeline[s] & ~heel[s]
+        if max_flight > 0:
+            T = len(labels)
+            none = ~(heel["left"] | toe["left"] | heel["right"] | toe["right"])
+            for a, b in mask_runs(none):
+                if a == 0 or b >= T or b - a > max_flight:
+                    continue
+                s = next(s for s in SIDES if heel[s][a - 1] or toe[s][a - 1])
+                toe[s][a:b] = True
         for s in SIDES:
             # a toe part belongs to the footfall before it: drop heel frames after a toe part
             # within one contact run, so each run is flat first and then on the toe (runs of

@@ -30,6 +30,8 @@ from .refine import FootGeometry, RefineParams, RefineProblem, RefineResult, ref
 from .sampler import sample_bands
 from .window_density import WindowDensity
 
+MAX_FLIGHT = 0.25  # s: a timeline plan's flights up to this long are closed (a walk has none)
+
 
 def character_seed(seed: int, index: int) -> int:
     """The seed of character ``index`` of a call with ``seed`` (a 63-bit integer)."""
@@ -241,7 +243,8 @@ def _lowest(pos: np.ndarray, wrot: np.ndarray, points: dict) -> dict:
 
 
 def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> list[FootPlan]:
-    """Per raw sample, the plan of its own timeline with each foot pinned where it put it."""
+    """Per raw sample, the plan of its own timeline with each foot pinned where it put it
+    (flights of up to :data:`MAX_FLIGHT` s closed, see :meth:`FootPlan.from_timeline`)."""
     skel = model.spec_.skeleton
     fd = find_feet(skel, model.feet)
     overlap = int(round(model.gait_.overlap * model.fps))
@@ -259,7 +262,8 @@ def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> li
         yaw = {s: foot_yaw(wrot[:, fd[s].ankle], flat[s].forward) for s in SIDES}
         plans.append(FootPlan.from_timeline(
             lab.numpy(), centre, yaw, model.fps, 0.0, overlap, name="timeline",
-            heel_height=_lowest(pos, wrot, back), toe_height=_lowest(pos, wrot, ball)).tidied())
+            heel_height=_lowest(pos, wrot, back), toe_height=_lowest(pos, wrot, ball),
+            max_flight=int(round(MAX_FLIGHT * model.fps))).tidied())
     return plans
 
 
