@@ -260,7 +260,8 @@ def export(source: Source | Sequence[Source], out: str | os.PathLike, n: int = 5
             "layout": layout, "spacing_m": float(spacing), "plan": plan,
             "radius_m": float(ring_radius(n, spacing, radius) if plan == "circle"
                               and layout == "circle" else radius),
-            "refine_iterations": params.iterations, "batch": batch,
+            "refine_iterations": params.iterations,
+            "refine_extra_iterations": params.extra_iterations, "batch": batch,
             "sources": [m.name for m in sources], "style": "style.pt",
             "min_root_distance_m": float(min_dist), "replaced": replaced,
             "files": {"scene": "crowd.glb", "style": "style.pt", "manifest": "manifest.json",
