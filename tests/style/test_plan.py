@@ -104,23 +104,26 @@ def test_from_timeline_reads_footfalls_from_phases():
 
 
 def test_from_timeline_closes_short_flights_with_the_foot_down_before():
-    """A flight of at most ``max_flight`` frames between footfalls: the foot down before it
-    stays down on its toe until the other strikes; longer ones, and one the timeline starts
-    with, stay flights."""
+    """A flight of at most ``max_flight`` frames between footfalls of the two feet: the foot
+    down before it stays down on its toe until the other strikes. Longer ones, one the
+    timeline starts or ends with, stay flights; between two footfalls of one foot, it stays
+    down through it: one footfall."""
     from torchtexture.analysis.phases import FLIGHT
 
-    lab = np.array([FLIGHT] * 2 + [RIGHT_FLAT] * 8 + [RIGHT_TOE] * 3 + [FLIGHT] * 3
-                   + [LEFT_FLAT] * 9 + [LEFT_TOE] * 4 + [FLIGHT] * 6 + [RIGHT_FLAT] * 6)
+    lab = np.array([FLIGHT] * 2 + [RIGHT_FLAT] * 8 + [RIGHT_TOE] * 3 + [FLIGHT] * 4
+                   + [LEFT_FLAT] * 9 + [LEFT_TOE] * 4 + [FLIGHT] * 5 + [RIGHT_FLAT] * 6
+                   + [FLIGHT] * 2 + [RIGHT_FLAT] * 6 + [FLIGHT] * 3)
     T = len(lab)
     centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
     yaw = {"left": np.zeros(T), "right": np.zeros(T)}
     plan = FootPlan.from_timeline(lab, centre, yaw, 30.0, max_flight=4)
     r, left, r2 = plan.footfalls
-    assert (r.foot, r.start, r.heel_off, r.end) == ("right", 2, 10, 16)  # toe down 13..15
-    assert (left.foot, left.start, left.end) == ("left", 16, 29)  # the 6-frame flight stays
-    assert r2.start == 35
+    assert (r.foot, r.start, r.heel_off, r.end) == ("right", 2, 10, 17)  # toe down 13..16
+    assert (left.foot, left.start, left.end) == ("left", 17, 30)  # the 5-frame flight stays
+    assert (r2.foot, r2.start, r2.end) == ("right", 35, 49)  # down through its 2-frame lift
     heel, toe = plan.contacts()
-    assert not (heel["left"] | toe["left"] | heel["right"] | toe["right"])[:2].any()
+    down = heel["left"] | toe["left"] | heel["right"] | toe["right"]
+    assert not down[:2].any() and not down[-3:].any()
     plain = FootPlan.from_timeline(lab, centre, yaw, 30.0)
     assert plain.footfalls[0].end == 13
 
@@ -348,10 +351,14 @@ def test_timeline_plans_leave_no_frame_without_a_foot_down_where_the_timeline_ha
         want = lab[:plan.frames] != FLIGHT
         lost.append((want & ~down).sum() / want.sum())
     assert max(lost) < 0.03, lost
-    # and its short flights are closed: a walk's plan has a foot down on every frame but at
-    # its ends (the funky walk's takes' flights are a foot gliding on the floor)
+    # and its short flights between the two feet's footfalls are closed (the funky walk's
+    # takes' flights are a foot gliding on the floor)
+    from torchtexture.analysis.phases import mask_runs
+    from torchtexture.style.synthesis import MAX_FLIGHT
+
+    longest = int(round(MAX_FLIGHT * model.fps))
     for plan in plans:
         heel, toe = plan.contacts()
-        down = heel["left"] | toe["left"] | heel["right"] | toe["right"]
-        inner = np.flatnonzero(down)
-        assert down[inner[0]:inner[-1] + 1].all()
+        down = {s: heel[s] | toe[s] for s in ("left", "right")}
+        for a, b in mask_runs(~(down["left"] | down["right"])):
+            assert a == 0 or b == plan.frames or b - a > longest, (a, b)

@@ -324,13 +324,18 @@ def test_a_walker_short_of_its_feet_takes_the_extra_steps_and_no_more(model):
     assert int(res.iterations[0]) == 65 and not res.converged[0]
     main = [h for h in res.history if h["stage"] == "main"]
     assert len(main) == 65 and main[-1]["hard_weight"] == main[39]["hard_weight"]
+    # the extra steps stay at the schedule's last step size, which decayed to it
+    assert [h["lr"] for h in main[39:]] == pytest.approx([p.lr_end] * 26)
+    assert main[0]["lr"] == pytest.approx(p.lr) and main[20]["lr"] > p.lr_end * 1.1
     cut = model.synthesize(1, plan=bad, refine=True, refine_params=p.capped(30)).refinement
     assert int(cut.iterations[0]) == 30
-    assert p.capped(None) is p
-    for n in (-1, 1.5):
-        with pytest.raises(ValueError, match="extra_iterations"):
+    # at or above the schedule's length, --iterations keeps the schedule and cuts the extras
+    assert p.capped(50) == replace(p, extra_iterations=10) and p.capped(None) is p
+    for name, v in (("extra_iterations", -1), ("extra_iterations", 1.5),
+                    ("extra_iterations", True), ("iterations", 0)):
+        with pytest.raises(ValueError, match=name):
             model.synthesize(1, seconds=1, refine=True,
-                             refine_params=RefineParams(extra_iterations=n))
+                             refine_params=RefineParams(**{name: v}))
 
 
 def test_refinement_reports_what_it_cannot_reach(model):

@@ -26,7 +26,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seed", type=int, default=0, help="the crowd's random seed (default 0)")
     p.add_argument("--batch", type=int, default=100,
                    help="characters synthesised and refined together (default 100; memory "
-                        "grows with it: about 1.2 GB at 100)")
+                        "grows with it and with --seconds: about 1.2 GB for 100 of 10 s)")
     p.add_argument("--force", action="store_true", help="replace a non-empty output folder")
     p.add_argument("--no-preview", action="store_true", help="skip preview.png / preview.gif")
     p.add_argument("-o", "--output", required=True, help="folder to write the crowd to")

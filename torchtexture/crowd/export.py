@@ -187,7 +187,8 @@ def export(source: Source | Sequence[Source], out: str | os.PathLike, n: int = 5
         seed: the crowd's seed; character ``k`` is index ``k`` of it (its walk does not
             depend on ``n`` or ``batch``).
         batch: characters synthesised and refined together (bounds memory).
-        iterations: most refinement steps (``torchtexture sample --iterations``).
+        iterations: most main-loop refinement steps, extra ones included
+            (:meth:`RefineParams.capped`, ``torchtexture sample --iterations``).
         plan_options: ``step_length``, ``step_width``, ``cadence`` of the plans (default: the
             style's own, drawn per step).
         timings: filled with seconds per stage when given (``fit``, ``sample+refine``,

@@ -379,7 +379,8 @@ class FootPlan:
         lowest it was in the footfall: the sample has pushed off — but never so as to leave
         no foot down where the timeline has one down. A run of at most ``max_flight`` frames
         with no foot down between two footfalls is closed: the foot down before it stays
-        down on its toe until the other strikes, as in the walking plans (the funky walk's
+        down on its toe until the other strikes, as in the walking plans, or, where the same
+        foot lands again, through to that landing, one footfall (the funky walk's
         timelines have 1-7-frame flights, 6 % of their frames; its takes' "flight" frames are
         a foot gliding on the floor, which pinned feet cannot do and swinging ones float
         over).
@@ -389,6 +390,7 @@ class FootPlan:
             centre: per foot ``(T, 2)`` foot centre ``(x, z)``; yaw: per foot ``(T,)`` (rad).
             heel_height: per foot ``(T,)`` height of the back of the heel (m).
             toe_height: per foot ``(T,)`` height of the lowest point of the toe (m).
+            max_flight: the longest flight (frames) that is closed; 0 closes none.
         """
         labels = np.asarray(labels)
         heel = {"left": np.isin(labels, (LEFT_FLAT, BOTH_FLAT)),
@@ -429,10 +431,17 @@ class FootPlan:
         if max_flight > 0:
             T = len(labels)
             none = ~(heel["left"] | toe["left"] | heel["right"] | toe["right"])
+            down = {s: heel[s] | toe[s] for s in SIDES}
             for a, b in mask_runs(none):
                 if a == 0 or b >= T or b - a > max_flight:
                     continue
-                s = next(s for s in SIDES if heel[s][a - 1] or toe[s][a - 1])
+                # the foot that was down and that the other takes over from; else a foot
+                # down before and after stays down through it (its two footfalls become one:
+                # the funky walk's sampled timelines flicker so; kept as two, its timeline
+                # plans float 2.2 mm against the takes' 1.9 and alternate 0.80, joined 0.33 mm
+                # and 0.90)
+                before = [s for s in SIDES if down[s][a - 1]]
+                s = next((s for s in before if not down[s][b]), before[0])
                 toe[s][a:b] = True
         for s in SIDES:
             # a toe part belongs to the footfall before it: drop heel frames after a toe part

@@ -24,7 +24,9 @@ sole point below the floor at any frame. *clearance*: a foot that is not down st
 above it further away. The hard weight grows geometrically over the first part of the loop
 while the step size decays; once the hard weight has reached its last value (and after
 ``min_iterations``), a character stops moving when its feet are within ``tolerance`` of
-every target, and is no longer computed. Then a last pass, as the paper's, moves only the
+every target, and is no longer computed; one that is not within it when the schedule's
+``iterations`` are done goes on for up to ``extra_iterations`` more steps at the schedule's
+last step size. Then a last pass, as the paper's, moves only the
 free leg and the upper body under the same objective without the path term: the root (its
 DOFs and its correction) is frozen on every frame and a leg wherever its foot is down, so
 planted feet stay where the main loop put them.
@@ -36,6 +38,7 @@ term are exact and chunked (:mod:`~torchtexture.style.window_density`).
 from __future__ import annotations
 
 import math
+import numbers
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
@@ -61,9 +64,10 @@ class RefineParams:
     Attributes:
         iterations: Adam steps of the main loop's schedule (the hard weight's ramp, the
             learning rate's decay).
-        extra_iterations: steps after it, at the schedule's last learning rate and hard
-            weight, of the characters not yet within ``tolerance`` (a stopped character is
-            not computed, so these cost in proportion to the characters still moving).
+        extra_iterations: steps after it, at the schedule's last learning rate and (with
+            ``ramp`` ≤ 1) hard weight, of the characters not yet within ``tolerance`` (a
+            stopped character is not computed, so these cost in proportion to the characters
+            still moving).
         min_iterations: steps before a character may stop.
         final_iterations: steps of the last pass (free leg and upper body).
         upper_step: the upper body's Adam steps in the last pass, as a fraction of the free
@@ -167,11 +171,14 @@ class RefineParams:
     offset_levels: tuple[int, ...] = (1, 4, 16, 64)
 
     def capped(self, iterations: int | None) -> RefineParams:
-        """These parameters with the main loop cut at ``iterations`` steps, extra ones
-        included (``torchtexture sample --iterations``); ``None``: unchanged."""
+        """These parameters with at most ``iterations`` main-loop steps, extra ones included
+        (``torchtexture sample --iterations``): the schedule is kept and the extra steps cut,
+        or, below the schedule's length, the schedule itself is cut; ``None``: unchanged."""
         if iterations is None:
             return self
         n = int(iterations)
+        if n >= self.iterations:
+            return replace(self, extra_iterations=n - self.iterations)
         return replace(self, iterations=n, extra_iterations=0,
                        min_iterations=min(self.min_iterations, n))
 
@@ -202,7 +209,7 @@ class RefineResult:
             iterations included).
         footfalls: per character, one :class:`FootfallFit` per footfall.
         history: per step of both loops, the mean of every term (and the worst pinned point)
-            over the characters still moving at that step.
+            over the characters still moving at that step, its hard weight and step size.
         seconds: wall time.
     """
 
@@ -540,6 +547,11 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         raise ValueError(f"height_step must be a finite fraction ≥ 0, got {p.height_step!r}")
     if not (math.isfinite(p.landing_min) and 0 <= p.landing_min <= 1):
         raise ValueError(f"landing_min must be a fraction in [0, 1], got {p.landing_min!r}")
+    for name in ("iterations", "extra_iterations"):
+        v = getattr(p, name)
+        least = 1 if name == "iterations" else 0
+        if not isinstance(v, numbers.Integral) or isinstance(v, bool) or v < least:
+            raise ValueError(f"{name} must be a whole number ≥ {least}, got {v!r}")
     offs = [torch.zeros(B, (T - 1) // s_ + 2 if s_ > 1 else T, 3, dtype=dtype,
                         requires_grad=True) for s_ in levels]
     interp = []
@@ -640,8 +652,8 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
                 "path": path_err, "accel": accel, "pin_max": pin_err, "below_max": below_max,
                 "err": err, "x": x, "o": o}
 
-    def record(stage: str, i: int, tm: dict, w_hard: float) -> dict:
-        row = {"stage": stage, "iteration": i, "hard_weight": w_hard}
+    def record(stage: str, i: int, tm: dict, w_hard: float, lr: float) -> dict:
+        row = {"stage": stage, "iteration": i, "hard_weight": w_hard, "lr": lr}
         for k in ("soft", "plant", "floor", "accel", "smooth", "path"):
             row[k] = float(tm[k].detach().mean())
         row["pin_max_mm"] = 1e3 * float(tm["pin_max"].max())
@@ -662,9 +674,6 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     iters = np.zeros(B, dtype=np.int64)
     converged = np.zeros(B, dtype=bool)
     n_ramp = max(1, int(p.ramp * p.iterations))
-    if not (isinstance(p.extra_iterations, int) and p.extra_iterations >= 0):
-        raise ValueError(f"extra_iterations must be a whole number ≥ 0, got "
-                         f"{p.extra_iterations!r}")
     bar = tqdm(total=p.iterations + p.final_iterations, desc="refining", unit="step",
                disable=not show_progress, leave=False)
     for i in range(p.iterations + p.extra_iterations):
@@ -691,7 +700,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
                 z_low[..., height_cols] = h_before.lerp_(z_low[..., height_cols],
                                                          p.height_step)
         iters[active.numpy()] += 1
-        row = record("main", i, tm, w_hard)
+        row = record("main", i, tm, w_hard, lr)
         bar.update(1)
         bar.set_postfix(pin=f"{row['pin_max_mm']:.2f}mm", soft=f"{row['soft']:.1f}")
         if i + 1 >= p.min_iterations and frac >= 1.0:
@@ -742,7 +751,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
             with torch.no_grad():  # the upper body's steps are shorter (p.upper_step); lerp is
                 # exact at weights 0 and 1, so the legs' steps are Adam's to the last bit
                 z_all[0].copy_(before.lerp_(z_all[0], step_scale))
-            record("final", i, tm, w_hard)
+            record("final", i, tm, w_hard, opt2.lr)
             bar.update(1)
     bar.close()
 
