@@ -352,6 +352,32 @@ def test_phase_slots_map_labels():
     np.testing.assert_array_equal(_slots(torch.tensor([[3, 0, 2]]), labels).numpy(), [[2, 0, 1]])
 
 
+def test_the_heel_rises_in_the_toe_part_as_the_styles_does(model):
+    """On the last frames of a footfall's toe part the back of the heel stands at least as
+    high as the style's does that long before toe off, so the contact detector reads the foot
+    on its toe where the plan has it (straight plans: 72 % / 55 % of the planned toe frames
+    read as toe without this; flat-footed in place: 8 % / 1 %)."""
+    from torchtexture.analysis.gait import heel_back
+    from torchtexture.analysis.phases import LEFT_TOE, RIGHT_TOE, detect_contacts
+    from torchtexture.style.refine import plan_targets
+
+    g = model.gait_
+    assert len(g.heel_rise) >= 3 and min(g.heel_rise) > 0.03  # CMU 35: 5-10 cm
+    plan = model.plan("in-place", steps=8, seed=2)
+    prob = model.refine_problem(FAST.window)
+    tg = plan_targets([plan], prob.geom, FAST, torch.float64, g)
+    f = next(f for f in plan.footfalls if f.heel_off < f.end - 1)
+    i = ("left", "right").index(f.foot)
+    back = heel_back(prob.geom.soles[f.foot])
+    low = tg.low[0, f.end - 1, i].numpy()
+    assert low[back] == pytest.approx(plan.floor + g.heel_rise[0]) and (low[~back] == 0).all()
+    syn = model.synthesize(2, plan=[plan, plan], refine=True, seed=3, refine_params=FAST)
+    toe = np.isin(plan.labels(), (LEFT_TOE, RIGHT_TOE))
+    for m in syn.motions:
+        lab = detect_contacts(m).labels
+        assert (lab[toe] == plan.labels()[toe]).mean() > 0.9
+
+
 def test_landing_tethers_follow_the_styles_own_approach(model):
     """The gait measures how far the style's feet are from where they land (lift off) k frames
     before (after) — growing with k, walking speed in between — and the refinement's landing

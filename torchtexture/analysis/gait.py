@@ -32,6 +32,7 @@ SWING_BINS = 10
 # a swinging foot's least height: this percentile of the takes' (the funky walk's timeline
 # plans skate ratio 0.27 at 60, 0.14 at 75, its takes 0.222; the normal walk's 0.51 -> 0.46)
 SWING_PERCENTILE = 75.0
+HEEL_FRAMES = 8
 LANDING_FRAMES = 5
 FOOT_LABELS = {"left": (LEFT_FLAT, LEFT_TOE, BOTH_FLAT), "right": (RIGHT_FLAT, RIGHT_TOE,
                                                                     BOTH_FLAT)}
@@ -57,6 +58,11 @@ class GaitStats:
             through its swing (toe off → heel strike, in equal bins of progress): the 75th
             percentile over the takes' swings, metres above the floor its feet stand on
             (:func:`~torchtexture.analysis.floor.standing_floor`).
+        heel_rise: up to ``(HEEL_FRAMES,)`` how high the back of the heel (the lower of the
+            heel box's back sole points) is ``k = 1, 2, …`` frames before toe off, in the toe
+            part of a footfall: the median over the takes' footfalls whose toe part is that
+            long, metres above the floor its feet stand on (at :attr:`fps`) — what makes the
+            contact detector read the heel up.
         landing_reach, liftoff_reach: up to ``(LANDING_FRAMES,)`` how far (m,
             horizontally) the sole point that touches down first is from where it lands
             ``k = 1, 2, …`` frames before (the one that lifts off last, ``k`` frames after it
@@ -89,6 +95,7 @@ class GaitStats:
     liftoff_reach: tuple[float, ...] = ()
     fps: float = 0.0
     root_at_strike: tuple[float, float] = (0.0, 0.0)
+    heel_rise: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -117,6 +124,16 @@ class GaitStats:
         centres = (np.arange(len(self.swing_height)) + 0.5) / len(self.swing_height)
         return np.interp(progress, centres, self.swing_height)
 
+    def heel_floor(self, seconds: np.ndarray) -> np.ndarray:
+        """Least height (m) of the back of a heel ``seconds`` ``(N,)`` before toe off, in the
+        toe part of its footfall: :attr:`heel_rise` at the takes' frame rate, 0 before what
+        it measured (and everywhere without figures)."""
+        s = np.asarray(seconds, dtype=np.float64)
+        if not self.heel_rise or not self.fps:
+            return np.zeros_like(s)
+        times = np.arange(1, len(self.heel_rise) + 1) / self.fps
+        return np.where(s <= times[-1] + 1e-9, np.interp(s, times, self.heel_rise), 0.0)
+
 
 def _mean_std(v: Sequence[float], default: float, default_std: float = 0.0
               ) -> tuple[float, float]:
@@ -144,7 +161,9 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     fd = contacts[0].feet
     fwd_axis = {s: flat_foot(skel, fd[s]).forward for s in SIDES}
     soles = {s: sole(skel, fd[s]) for s in SIDES}
+    backs = {s: heel_back(soles[s]) for s in SIDES}
     swing: list[list[float]] = [[] for _ in range(SWING_BINS)]
+    heel_up: list[list[float]] = [[] for _ in range(HEEL_FRAMES)]
     landing: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
     liftoff: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
     for m, c in zip(motions, contacts, strict=True):
@@ -157,12 +176,17 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
         for s in SIDES:
             pts = soles[s].world(pos, rot)
             low = pts[..., 1].min(axis=1) - ground
+            back = pts[:, backs[s], 1].min(axis=1) - ground
             own = sorted((st.start, st.end) for st in c.steps if st.foot == s)
             for a, e in own:
                 # only whole footfalls: one the take starts or ends in is left out of both
                 # figures (its own landing or lift-off is not in the take)
                 if a == 0 or e >= m.num_frames:
                     continue
+                down = np.flatnonzero(c.heel[s][a:e])
+                off = a + (int(down[-1]) + 1 if len(down) else 0)  # the toe part: off..e-1
+                for k in range(1, min(HEEL_FRAMES, e - off) + 1):
+                    heel_up[k - 1].append(float(back[e - k]))
                 first, last = np.argmin(pts[a, :, 1]), np.argmin(pts[e - 1, :, 1])
                 for k in range(1, LANDING_FRAMES + 1):
                     if a - k >= 0:
@@ -236,7 +260,14 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
         _mean_std(speeds, 0.0)[0], float(max(legs)),
         tuple(float(np.percentile(v, SWING_PERCENTILE)) if v else 0.0 for v in swing),
         _medians(landing), _medians(liftoff), _one_rate(motions),
-        (_per_foot_mean(root_along), _per_foot_mean(root_across)))
+        (_per_foot_mean(root_along), _per_foot_mean(root_across)),
+        _medians(heel_up))
+
+
+def heel_back(so) -> np.ndarray:
+    """``(P,)`` bool: the back corners of a sole's heel box (its front ones where a foot has
+    only the heel box)."""
+    return (np.asarray(so.part) == "heel") & ~np.asarray(so.front, bool)
 
 
 def _per_foot_mean(per_foot: Mapping[str, Sequence[float]]) -> float:

@@ -48,7 +48,7 @@ import torch
 from tqdm.auto import tqdm
 
 from .._heap import keep_freed_memory
-from ..analysis.gait import GaitStats
+from ..analysis.gait import GaitStats, heel_back
 from ..motion.features import ROOT_DERIVED, FeatureSpec
 from ..motion.limbs import Limbs, limb_points
 from ..motion.soles import FlatFoot, Sole
@@ -268,7 +268,7 @@ class Targets:
     positions, ``pin`` ``(B, T, 2, P)`` which are pinned; ``tether`` ``(B, T, 2, P, 3)``,
     ``tether_mask`` ``(B, T, 2, P)`` and ``tether_radius`` ``(B, T, 2)``: near a footfall, how
     far a point may be from where it lands or lifted off, and ``tether_inner`` ``(B, T, 2)``
-    how far it is at least; ``low`` ``(B, T, 2)`` the least
+    how far it is at least; ``low`` ``(B, T, 2, P)`` the least
     height of each foot's sole points, ``planted`` ``(B, T, 2)`` bool, ``path`` ``(B, T, 3)``
     or ``None`` and ``has_path`` ``(B,)``."""
 
@@ -290,7 +290,10 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
     """Sole point targets, pins and least heights of every character's plan.
 
     A swinging foot between two footfalls stays above ``swing``'s height profile (the
-    style's own swing, :attr:`GaitStats.swing_height`) and above ``params.clearance``."""
+    style's own swing, :attr:`GaitStats.swing_height`) and above ``params.clearance``; on the
+    last frames of a footfall's toe part the back of the heel is as high as the style's is
+    that long before toe off (:attr:`GaitStats.heel_rise`), so the contact detector reads the
+    heel up where the plan has it."""
     B, T = len(plans), plans[0].frames
     P = geom.soles["left"].local.shape[0]
     target = np.zeros((B, T, 2, P, 3))
@@ -300,6 +303,7 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
     tradius = np.zeros((B, T, 2))
     tinner = np.zeros((B, T, 2))
     low = np.zeros((B, T, 2))
+    heel_low = np.full((B, T, 2, P), -np.inf)  # the back of the heel in a toe part
     planted = np.zeros((B, T, 2), bool)
     path = np.zeros((B, T, 3))
     has_path = np.zeros(B, bool)
@@ -356,12 +360,20 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
                                              plan.floor + params.approach_height)
             low[b, planted[b, :, i], i] = plan.floor
             tmask[b, planted[b, :, i], i] = False
+            if swing is not None and swing.heel_rise:
+                back = np.flatnonzero(heel_back(geom.soles[s]))
+                for f in own:
+                    if f.heel_off < f.end:
+                        t = np.arange(f.heel_off, f.end)
+                        h = swing.heel_floor((f.end - t) / plan.fps)
+                        heel_low[b, t[:, None], i, back[None, :]] = plan.floor + h[:, None]
 
     def t(x: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(x, dtype=dtype)
 
     return Targets(t(target), torch.as_tensor(pin), t(tether), torch.as_tensor(tmask),
-                   t(tradius), t(tinner), t(low), torch.as_tensor(planted), t(path),
+                   t(tradius), t(tinner), t(np.maximum(low[..., None], heel_low)),
+                   torch.as_tensor(planted), t(path),
                    torch.as_tensor(has_path))
 
 
@@ -627,7 +639,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         plant = plant + over.pow(2).sum((1, 2, 3)) / n_pin / 0.01**2
         y = pts[..., 1]
         fl = rows(floors, sel)
-        floor_v = torch.relu(rows(tg.low, sel).unsqueeze(-1) - y)  # (b, T, 2, P)
+        floor_v = torch.relu(rows(tg.low, sel) - y)  # (b, T, 2, P)
         below = torch.relu(fl.view(n, 1, 1, 1) - y)
         floor = p.floor * floor_v.pow(2).mean((1, 2, 3)) / 0.01**2
         soft = (fl * 0.0 if density is None else
