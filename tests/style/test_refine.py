@@ -352,7 +352,7 @@ def test_phase_slots_map_labels():
     np.testing.assert_array_equal(_slots(torch.tensor([[3, 0, 2]]), labels).numpy(), [[2, 0, 1]])
 
 
-def test_the_heel_rises_in_the_toe_part_as_the_styles_does(model):
+def test_the_heel_rises_in_the_toe_part_as_in_the_style(model):
     """On the last frames of a footfall's toe part the back of the heel stands at least as
     high as the style's does that long before toe off, so the contact detector reads the foot
     on its toe where the plan has it (straight plans: 72 % / 55 % of the planned toe frames
@@ -370,7 +370,8 @@ def test_the_heel_rises_in_the_toe_part_as_the_styles_does(model):
     i = ("left", "right").index(f.foot)
     back = heel_back(prob.geom.soles[f.foot])
     low = tg.low[0, f.end - 1, i].numpy()
-    assert low[back] == pytest.approx(plan.floor + g.heel_rise[0]) and (low[~back] == 0).all()
+    assert low[back] == pytest.approx(plan.floor + g.heel_rise[0])
+    assert (low[~back] == plan.floor).all()
     syn = model.synthesize(2, plan=[plan, plan], refine=True, seed=3, refine_params=FAST)
     toe = np.isin(plan.labels(), (LEFT_TOE, RIGHT_TOE))
     for m in syn.motions:

@@ -60,8 +60,8 @@ class GaitStats:
             (:func:`~torchtexture.analysis.floor.standing_floor`).
         heel_rise: up to ``(HEEL_FRAMES,)`` how high the back of the heel (the lower of the
             heel box's back sole points) is ``k = 1, 2, …`` frames before toe off, in the toe
-            part of a footfall: the median over the takes' footfalls whose toe part is that
-            long, metres above the floor its feet stand on (at :attr:`fps`) — what makes the
+            part of a footfall: the median over the takes' footfalls whose toe part is at
+            least that long, metres above the floor its feet stand on (at :attr:`fps`) — what makes the
             contact detector read the heel up.
         landing_reach, liftoff_reach: up to ``(LANDING_FRAMES,)`` how far (m,
             horizontally) the sole point that touches down first is from where it lands
@@ -265,8 +265,7 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
 
 
 def heel_back(so) -> np.ndarray:
-    """``(P,)`` bool: the back corners of a sole's heel box (its front ones where a foot has
-    only the heel box)."""
+    """``(P,)`` bool: the back corners of a sole's heel box."""
     return (np.asarray(so.part) == "heel") & ~np.asarray(so.front, bool)
 
 
