@@ -61,8 +61,8 @@ class GaitStats:
         heel_rise: up to ``(HEEL_FRAMES,)`` how high the back of the heel (the lower of the
             heel box's back sole points) is ``k = 1, 2, …`` frames before toe off, in the toe
             part of a footfall: the median over the takes' footfalls whose toe part is at
-            least that long, metres above the floor its feet stand on (at :attr:`fps`) — what makes the
-            contact detector read the heel up.
+            least that long, metres above the floor its feet stand on (at :attr:`fps`) — what
+            makes the contact detector read the heel up.
         landing_reach, liftoff_reach: up to ``(LANDING_FRAMES,)`` how far (m,
             horizontally) the sole point that touches down first is from where it lands
             ``k = 1, 2, …`` frames before (the one that lifts off last, ``k`` frames after it

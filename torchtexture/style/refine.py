@@ -22,8 +22,8 @@ sampled path's own (the root correction may not jerk the pelvis to reach a foot)
 sole point below the floor at any frame. *clearance*: a foot that is not down stays
 ``approach_height`` above the floor on the frames next to its footfalls and ``clearance``
 above it further away; on a footfall's toe frames the back of the heel is as high as the
-style's is that long before toe off. The hard weight grows geometrically over the first part of the loop
-while the step size decays; once the hard weight has reached its last value (and after
+style's is that long before toe off. The hard weight grows geometrically over the first part
+of the loop while the step size decays; once the hard weight has reached its last value (and after
 ``min_iterations``), a character stops moving when its feet are within ``tolerance`` of
 every target, and is no longer computed; one that is not within it when the schedule's
 ``iterations`` are done goes on for up to ``extra_iterations`` more steps at the schedule's
