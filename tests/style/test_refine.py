@@ -370,7 +370,9 @@ def test_the_heel_rises_in_the_toe_part_as_in_the_style(model):
     i = ("left", "right").index(f.foot)
     back = heel_back(prob.geom.soles[f.foot])
     low = tg.low[0, f.end - 1, i].numpy()
-    assert low[back] == pytest.approx(plan.floor + g.heel_rise[0])
+    want = g.heel_floor(np.array([1.0]) / plan.fps, np.array([f.end - f.heel_off]) / plan.fps)
+    assert low[back] == pytest.approx(plan.floor + float(want[0]))
+    assert 0.03 < float(want[0]) <= g.heel_rise[0]
     assert (low[~back] == plan.floor).all()
     syn = model.synthesize(2, plan=[plan, plan], refine=True, seed=3, refine_params=FAST)
     toe = np.isin(plan.labels(), (LEFT_TOE, RIGHT_TOE))

@@ -63,6 +63,8 @@ class GaitStats:
             part of a footfall: the median over the takes' footfalls whose toe part is at
             least that long, metres above the floor its feet stand on (at :attr:`fps`) — what
             makes the contact detector read the heel up.
+        heel_lift: the same ``k = 1, 2, …`` frames after heel off (from the first frame of
+            the toe part).
         landing_reach, liftoff_reach: up to ``(LANDING_FRAMES,)`` how far (m,
             horizontally) the sole point that touches down first is from where it lands
             ``k = 1, 2, …`` frames before (the one that lifts off last, ``k`` frames after it
@@ -96,6 +98,7 @@ class GaitStats:
     fps: float = 0.0
     root_at_strike: tuple[float, float] = (0.0, 0.0)
     heel_rise: tuple[float, ...] = ()
+    heel_lift: tuple[float, ...] = ()
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -124,15 +127,25 @@ class GaitStats:
         centres = (np.arange(len(self.swing_height)) + 0.5) / len(self.swing_height)
         return np.interp(progress, centres, self.swing_height)
 
-    def heel_floor(self, seconds: np.ndarray) -> np.ndarray:
-        """Least height (m) of the back of a heel ``seconds`` ``(N,)`` before toe off, in the
-        toe part of its footfall: :attr:`heel_rise` at the takes' frame rate, 0 before what
-        it measured (and everywhere without figures)."""
-        s = np.asarray(seconds, dtype=np.float64)
+    def heel_floor(self, before_off: np.ndarray, after_lift: np.ndarray | None = None
+                   ) -> np.ndarray:
+        """Least height (m) of the back of a heel ``before_off`` s ``(N,)`` before toe off, in
+        the toe part of its footfall: :attr:`heel_rise` at the takes' frame rate, 0 before
+        what it measured (and everywhere without figures) — and, with ``after_lift`` ``(N,)``
+        (s since the toe part began, its first frame 1 / fps), no more than the takes' heel
+        is that long after heel off (:attr:`heel_lift`), so a short toe part lifts the heel
+        as the takes' begin to, not at once to where theirs end."""
+        s = np.asarray(before_off, dtype=np.float64)
         if not self.heel_rise or not self.fps:
             return np.zeros_like(s)
         times = np.arange(1, len(self.heel_rise) + 1) / self.fps
-        return np.where(s <= times[-1] + 1e-9, np.interp(s, times, self.heel_rise), 0.0)
+        out = np.where(s <= times[-1] + 1e-9, np.interp(s, times, self.heel_rise), 0.0)
+        if after_lift is not None and self.heel_lift:
+            a = np.asarray(after_lift, dtype=np.float64)
+            lt = np.arange(1, len(self.heel_lift) + 1) / self.fps
+            cap = np.where(a <= lt[-1] + 1e-9, np.interp(a, lt, self.heel_lift), np.inf)
+            out = np.minimum(out, cap)
+        return out
 
 
 def _mean_std(v: Sequence[float], default: float, default_std: float = 0.0
@@ -164,6 +177,7 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     backs = {s: heel_back(soles[s]) for s in SIDES}
     swing: list[list[float]] = [[] for _ in range(SWING_BINS)]
     heel_up: list[list[float]] = [[] for _ in range(HEEL_FRAMES)]
+    heel_lift: list[list[float]] = [[] for _ in range(HEEL_FRAMES)]
     landing: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
     liftoff: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
     for m, c in zip(motions, contacts, strict=True):
@@ -187,6 +201,7 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
                 off = a + (int(down[-1]) + 1 if len(down) else 0)  # the toe part: off..e-1
                 for k in range(1, min(HEEL_FRAMES, e - off) + 1):
                     heel_up[k - 1].append(float(back[e - k]))
+                    heel_lift[k - 1].append(float(back[off + k - 1]))
                 first, last = np.argmin(pts[a, :, 1]), np.argmin(pts[e - 1, :, 1])
                 for k in range(1, LANDING_FRAMES + 1):
                     if a - k >= 0:
@@ -261,7 +276,7 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
         tuple(float(np.percentile(v, SWING_PERCENTILE)) if v else 0.0 for v in swing),
         _medians(landing), _medians(liftoff), _one_rate(motions),
         (_per_foot_mean(root_along), _per_foot_mean(root_across)),
-        _medians(heel_up))
+        _medians(heel_up), _medians(heel_lift))
 
 
 def heel_back(so) -> np.ndarray:

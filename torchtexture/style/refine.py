@@ -366,7 +366,8 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
                 for f in own:
                     if f.heel_off < f.end:
                         t = np.arange(f.heel_off, f.end)
-                        h = swing.heel_floor((f.end - t) / plan.fps)
+                        h = swing.heel_floor((f.end - t) / plan.fps,
+                                             (t - f.heel_off + 1) / plan.fps)
                         heel_low[b, t[:, None], i, back[None, :]] = plan.floor + h[:, None]
 
     def t(x: np.ndarray) -> torch.Tensor:
