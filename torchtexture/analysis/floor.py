@@ -102,11 +102,18 @@ def standing_floor(motion: Motion, feet: Mapping | None = None,
         n = motion.num_frames
         raise FloorError(f"take {motion.name!r} has {n} frame{'' if n == 1 else 's'}: finding "
                          "its floor needs at least 2 (the feet's speed)")
+    return tracks_floor(sole_tracks(motion, feet), motion.fps, still_speed)
+
+
+def tracks_floor(tracks: Mapping[str, np.ndarray], fps: float,
+                 still_speed: float = STILL_SPEED) -> float:
+    """:func:`standing_floor` from sole point tracks already made: ``{side: (T, P, 3)}``,
+    Z up (as :func:`sole_tracks` returns them), at ``fps``."""
     heights, speeds = [], []
-    for pts in sole_tracks(motion, feet).values():
+    for pts in tracks.values():
         h, _, disp = lowest_point_track(pts)
         heights.append(h[:-1])
-        speeds.append(disp * motion.fps)
+        speeds.append(disp * fps)
     return estimate_floor(np.concatenate(heights), np.concatenate(speeds), still_speed)
 
 

@@ -16,7 +16,7 @@ import numpy as np
 
 from .._signal import moving_average
 from ..motion.soles import flat_foot, sole
-from .floor import standing_floor
+from .floor import tracks_floor
 from .phases import (
     BOTH_FLAT,
     LEFT_FLAT,
@@ -182,13 +182,15 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     liftoff: list[list[float]] = [[] for _ in range(LANDING_FRAMES)]
     for m, c in zip(motions, contacts, strict=True):
         pos, rot = m.world()
-        # heights above the floor the take's sole points stand on (what refinement pins them
-        # to and the check measures from), not the contact detector's reference, a low
-        # percentile of the toe tips' height: 5-6 mm above it in the CMU normal walks, 5-7 cm
-        # under it in the funky walks, whose swings it had read 5-7 cm too high
-        ground = standing_floor(m, feet)
+        tracks = {s: soles[s].world(pos, rot) for s in SIDES}
+        # heights above the floor the take's sole points stand on (standing_floor: what
+        # refinement pins them to and the check measures from), not the contact detector's
+        # reference, a low percentile of the toe tips' height: 5-6 mm above it in the CMU
+        # normal walks, 5-7 cm under it in the funky walks, whose swings it had read 5-7 cm
+        # too high
+        ground = tracks_floor({s: p[..., [0, 2, 1]] for s, p in tracks.items()}, m.fps)
         for s in SIDES:
-            pts = soles[s].world(pos, rot)
+            pts = tracks[s]
             low = pts[..., 1].min(axis=1) - ground
             back = pts[:, backs[s], 1].min(axis=1) - ground
             own = sorted((st.start, st.end) for st in c.steps if st.foot == s)
