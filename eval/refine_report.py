@@ -72,6 +72,24 @@ def contact_summary(motions, planned=None) -> dict:
         return _contact_summary(motions, planned)
 
 
+def plan_contacts(motions, plans, sampled: np.ndarray) -> dict:
+    """``contact_summary`` read against each plan's own phase timeline (``plan.labels()``:
+    the planned phases), plus the agreement with the phases the walk was sampled in
+    (``sampled`` ``(n, T)``: the same thing for the walking plans, whose timelines are the
+    plans'; a timeline plan departs from its sample's where it closes flights) and the plans'
+    own L/R alternation (consecutive footfalls on different feet)."""
+    planned = np.stack([p.labels()[: len(m)] for p, m in zip(plans, motions, strict=True)])
+    out = contact_summary(motions, planned=planned)
+    out["sampled_agreement"] = contact_summary(motions, planned=sampled)["phase_agreement"]
+    alt = []
+    for p in plans:
+        feet = [f.foot for f in p.footfalls]
+        if len(feet) > 1:
+            alt.append(np.mean([a != b for a, b in zip(feet[:-1], feet[1:], strict=True)]))
+    out["plan_alternation"] = float(np.mean(alt)) if alt else float("nan")
+    return out
+
+
 def refine_params(iterations: int | None) -> RefineParams:
     p = RefineParams()
     if iterations is None:
@@ -281,8 +299,8 @@ def report_style(key: str, args, params: RefineParams) -> dict:
              "iterations_mean": float(np.mean(res.iterations)),
              "converged": int(np.sum(res.converged)),
              "raw": raw, "refined": ref_rows, "targets": targets(ref_rows, real_sum["mean"]),
-             "contacts": {"raw": contact_summary(syn.raw, planned=phases),
-                          "refined": contact_summary(syn.motions, planned=phases)},
+             "contacts": {"raw": plan_contacts(syn.raw, plans, phases),
+                          "refined": plan_contacts(syn.motions, plans, phases)},
              "style": {"raw": ref.score(syn.raw), "refined": ref.score(syn.motions)},
              "history": res.history, "rejected_plan_seeds": rejected}
         print(f"[{name} / {kind}] {args.n} × {d['seconds']:.2f} s: sample+refine {wall:.1f} s, "
@@ -335,8 +353,8 @@ def report_heldout(args, params: RefineParams) -> dict:
             "real_held_out": held, "real_fit": fit, "raw": raw, "refined": refined,
             "targets": targets(refined, held["mean"]),
             "contacts": {"real_held_out": contact_summary([real_held]),
-                         "raw": contact_summary(syn.raw, planned=phases),
-                         "refined": contact_summary(syn.motions, planned=phases)},
+                         "raw": plan_contacts(syn.raw, syn.plans, phases),
+                         "refined": plan_contacts(syn.motions, syn.plans, phases)},
             "figure4_logp_ratio_vs_heldout": fig4}
 
 
@@ -464,21 +482,24 @@ def style_tables(r: dict, args) -> str:
             L.append(f"  - the {kind} plan builder itself rejected {len(bad)} plan seed(s) "
                      f"(next seed used), e.g. seed {bad[0]['seed']}: {bad[0]['error']}")
     L.append("\nContacts read back by the detector (`style_report.contact_summary`):\n")
-    L.append("| takes | steps / 10 s | L/R alternation | flight frames | planned-phase agreement "
+    L.append("| takes | steps / 10 s | L/R alternation | the plans' own alternation "
+             "| flight frames | planned-phase agreement | agreement with the sampled phases "
              "| takes with a foot never resting |")
-    L.append("|---|---:|---:|---:|---:|---:|")
+    L.append("|---|---:|---:|---:|---:|---:|---:|---:|")
 
     def crow(label, c):
         return (f"| {label} | {fmt(c['steps_per_10s'], '{:.1f}')} | {fmt(c['alternation'])} | "
+                f"{fmt(c.get('plan_alternation'))} | "
                 f"{fmt(c['flight_fraction'], '{:.3f}')} | {fmt(c.get('phase_agreement'))} | "
-                f"{c['takes_without_contact']} |")
+                f"{fmt(c.get('sampled_agreement'))} | {c['takes_without_contact']} |")
 
     L += real_and_plan_rows(crow, r["real_contacts"], r["plans"], "contacts")
     L.append("")
     for kind, d in r["plans"].items():
         c = d["contacts"]["refined"]
         ok = [f"alternation {fmt(c['alternation'])} "
-              f"{'met' if c['alternation'] >= 0.95 else 'NOT met'}",
+              f"{'met' if c['alternation'] >= 0.95 else 'NOT met'} (the plans' own "
+              f"{fmt(c['plan_alternation'])}, the takes' {fmt(r['real_contacts']['alternation'])})",
               f"agreement {fmt(c['phase_agreement'])} "
               f"{'met' if c['phase_agreement'] >= 0.9 else 'NOT met'}",
               f"foot never resting {c['takes_without_contact']} "

@@ -381,6 +381,17 @@ def test_the_heel_rises_in_the_toe_part_as_in_the_style(model):
         assert (lab[toe] == plan.labels()[toe]).mean() > 0.9
 
 
+def test_a_timeline_walk_reads_back_in_its_plans_phases(refined):
+    """The contact detector reads a walk refined on its own timeline in the phases its plan
+    implies: the plan rolls each foot onto its toe where the sample's heel has risen past the
+    detector's own heel-off height (``synthesis.HEEL_LIFT``; with a 1-cm lift, 2 of 3 frames
+    agreed)."""
+    from torchtexture.analysis.phases import detect_contacts
+
+    for m, plan in zip(refined.motions, refined.plans, strict=True):
+        assert (detect_contacts(m).labels == plan.labels()).mean() > 0.9
+
+
 def test_landing_tethers_follow_the_styles_own_approach(model):
     """The gait measures how far the style's feet are from where they land (lift off) k frames
     before (after) — growing with k, walking speed in between — and the refinement's landing

@@ -308,6 +308,9 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
     mid = prog[:, 0] > 0.5 / same.sum(1).to(dtype) + 1e-6  # (B,)
     hist = torch.zeros(T, B, K, D, dtype=dtype)
     own = None if isinstance(generator, torch.Generator) else _own_draws(tables, T, generator)
+    # the paper's axis-aligned kernels do not regress the value on its conditioning (β = 0):
+    # their kernels' centres are the data values themselves, so no β·c is computed
+    regress = [bool(lt.beta.abs().amax() > 0) for lt in tables.levels]
     for t in tqdm(range(T), desc="sampling", unit="frame", disable=not progress, leave=False):
         n_av = min(t, N)
         cur = hist[t]  # (B, K, D)
@@ -322,37 +325,48 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
                 part = bsel[mid[bsel] != from_start]
                 if len(part):
                     groups.append((p, part, from_start))
+        # one phase for every character (always so for one character): no group is gathered
+        everyone = len(groups) == 1 and len(groups[0][1]) == B
         for li, lt in enumerate(tables.levels):
             dofs, par = lt.level.dofs, lt.level.parents
             S, P = par.shape
             G = K * S
-            pv = torch.zeros(B, K, S, N, dtype=dtype)
-            if n_av:
-                pv[..., :n_av] = past[:, :, :, dofs].permute(1, 2, 3, 0)
+            if n_av == N:
+                pv = past[:, :, :, dofs].permute(1, 2, 3, 0)  # (B, K, S, N)
+            else:
+                pv = torch.zeros(B, K, S, N, dtype=dtype)
+                if n_av:
+                    pv[..., :n_av] = past[:, :, :, dofs].permute(1, 2, 3, 0)
             parv = cur[:, :, par.clamp(min=0).flatten()].reshape(B, K, S, P)
             extra = [prog[:, t].view(B, 1, 1, 1).expand(B, K, S, 1)] if tables.progress else []
             c = torch.cat([pv, parv, *extra], dim=-1).reshape(B, G, -1).transpose(0, 1)
             c_w = torch.bmm(c, lt.whiten_t[n_av])  # (G, B, F) whitened
-            mean_c = (c * lt.beta[n_av].unsqueeze(1)).sum(-1)  # (G, B)
+            mean_c = (c * lt.beta[n_av].unsqueeze(1)).sum(-1) if regress[li] else None  # (G, B)
             # every phase group's values first, then the level's DOFs written once (no group
             # reads them: they condition only later levels)
-            new = cur.new_empty(B, K, S)
+            new = None if everyone else cur.new_empty(B, K, S)
             for p, bsel, from_start in groups:
                 if from_start:
                     data, bias, offset = lt.start_data_w[p], lt.start_bias[p], lt.start_offset[p]
                 else:
                     data, bias, offset = lt.data_w[p][n_av], lt.bias[p][n_av], lt.offset[p][n_av]
-                log_w = kernel_log_weights(c_w[:, bsel], data, bias)
+                rows = slice(None) if everyone else bsel
+                log_w = kernel_log_weights(c_w[:, rows], data, bias)
                 if own is None:
                     idx = draw_categorical(log_w, generator)  # (G, b)
-                    centre = torch.gather(offset, 1, idx) + mean_c[:, bsel]
+                    centre = torch.gather(offset, 1, idx)
                     noise = torch.randn(centre.shape, generator=generator, dtype=dtype)
                 else:
-                    idx = draw_categorical(log_w, u=own[0][li][bsel, t].T)
-                    centre = torch.gather(offset, 1, idx) + mean_c[:, bsel]
-                    noise = own[1][li][bsel, t].T
+                    idx = draw_categorical(log_w, u=own[0][li][rows, t].T)
+                    centre = torch.gather(offset, 1, idx)
+                    noise = own[1][li][rows, t].T
+                if mean_c is not None:
+                    centre = centre + mean_c[:, rows]
                 val = (centre + noise * lt.sd[n_av][:, None]).T.reshape(-1, K, S)
-                new.index_copy_(0, bsel, val)
+                if everyone:
+                    new = val
+                else:
+                    new.index_copy_(0, bsel, val)
             cur.index_copy_(-1, dofs, new)
     return hist.permute(1, 2, 0, 3).contiguous()
 
