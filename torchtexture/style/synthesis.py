@@ -33,9 +33,11 @@ from .window_density import WindowDensity
 MAX_FLIGHT = 0.25  # s: a timeline plan's flights up to this long are closed (a walk has none)
 #: m: a timeline plan rolls a foot onto its toe where the sample's heel has risen this far in the
 #: second half of its flat part (:meth:`FootPlan.from_timeline`'s ``heel_lift``). The contact
-#: detector, which labelled the takes the style was sampled from, reads a heel as down until it
-#: is 3.5 cm up; at 1 cm the plans' toe parts began 3-7 frames before the refined walks' heels
-#: read as lifted (normal walk: 0.66 of frames as planned; 5 cm: 0.96, skate 0.72 → 0.24 mm)
+#: detector, which labelled the takes the style was sampled from, reads a heel as down until its
+#: point (the ankle joint) is 3.5 cm up — the back of the heel, whose height this is, rises
+#: further as the foot rolls about its toe; at 1 cm the plans' toe parts began 3-7 frames
+#: before the refined walks' heels read as lifted (normal walk: 0.66 of frames as planned;
+#: 5 cm: 0.96, skate 0.72 → 0.24 mm)
 HEEL_LIFT = 0.05
 
 
