@@ -37,8 +37,9 @@ from pathlib import Path
 
 import numpy as np
 
-from torchtexture import StyleModel, read_bvh
+from torchtexture import ContactError, StyleModel, read_bvh
 from torchtexture.analysis.bands import decompose
+from torchtexture.analysis.phases import detect_contacts
 from torchtexture.analysis.stats import (
     band_energy_table,
     hip_knee_angles,
@@ -75,12 +76,21 @@ def contact_summary(motions, planned=None) -> dict:
 def plan_contacts(motions, plans, sampled: np.ndarray) -> dict:
     """``contact_summary`` read against each plan's own phase timeline (``plan.labels()``:
     the planned phases), plus the agreement with the phases the walk was sampled in
-    (``sampled`` ``(n, T)``: the same thing for the walking plans, whose timelines are the
-    plans'; a timeline plan departs from its sample's where it closes flights) and the plans'
-    own L/R alternation (consecutive footfalls on different feet)."""
-    planned = np.stack([p.labels()[: len(m)] for p, m in zip(plans, motions, strict=True)])
-    out = contact_summary(motions, planned=planned)
-    out["sampled_agreement"] = contact_summary(motions, planned=sampled)["phase_agreement"]
+    (``sampled`` ``(n, T)``: for the walking plans their phases, with any the model has no
+    data for replaced (``plan_labels_for``); a timeline plan departs from its sample's where
+    it closes flights, drops 1-2-frame taps and lifts the heel) and the plans' own L/R
+    alternation (consecutive footfalls on different feet)."""
+    for k, (p, m) in enumerate(zip(plans, motions, strict=True)):
+        if p.frames != len(m):
+            raise ValueError(f"plan {k} has {p.frames} frames, its walk {len(m)}")
+    out = contact_summary(motions, planned=np.stack([p.labels() for p in plans]))
+    agree = []
+    for m, s in zip(motions, sampled, strict=True):
+        try:
+            agree.append(float((detect_contacts(m).labels == s).mean()))
+        except ContactError:  # counted in takes_without_contact
+            continue
+    out["sampled_agreement"] = float(np.mean(agree)) if agree else float("nan")
     alt = []
     for p in plans:
         feet = [f.foot for f in p.footfalls]
@@ -568,9 +578,11 @@ def heldout_table(h: dict, args) -> str:
     L.append(check_row("refined (worst character)", h["refined"]["worst"]))
     c = h["contacts"]
     L.append(f"\n- targets (vs {h['held_out']}): " + target_line(h["targets"]))
-    L.append(f"- contacts, refined: alternation {fmt(c['refined']['alternation'])}, flight "
+    L.append(f"- contacts, refined: alternation {fmt(c['refined']['alternation'])} (the plans' "
+             f"own {fmt(c['refined'].get('plan_alternation'))}), flight "
              f"{fmt(c['refined']['flight_fraction'], '{:.3f}')}, planned-phase agreement "
-             f"{fmt(c['refined'].get('phase_agreement'))}, takes with a foot never resting "
+             f"{fmt(c['refined'].get('phase_agreement'))} (with the sampled phases "
+             f"{fmt(c['refined'].get('sampled_agreement'))}), takes with a foot never resting "
              f"{c['refined']['takes_without_contact']} (raw: {fmt(c['raw']['alternation'])}, "
              f"{fmt(c['raw']['flight_fraction'], '{:.3f}')}, "
              f"{fmt(c['raw'].get('phase_agreement'))}, {c['raw']['takes_without_contact']})")

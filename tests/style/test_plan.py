@@ -10,7 +10,7 @@ import pytest
 
 from torchtexture import StyleModel
 from torchtexture.analysis.phases import LEFT_FLAT, LEFT_TOE, RIGHT_FLAT, RIGHT_TOE
-from torchtexture.style.plan import Footfall, FootPlan, PlanError
+from torchtexture.style.plan import HEEL_LIFT, Footfall, FootPlan, PlanError
 
 
 @pytest.fixture(scope="module")
@@ -137,14 +137,17 @@ def test_from_timeline_lifts_a_heel_the_sample_lifts():
     centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
     yaw = {"left": np.zeros(T), "right": np.zeros(T)}
     heel = {"left": np.zeros(T), "right": np.zeros(T)}
-    heel["right"][7:10] = [0.004, 0.012, 0.03]  # rises at frame 8, the flat part is 0..9
-    heel["left"][13:15] = 0.05  # the landing: first half of the left's flat part 13..21
+    heel["right"][7:10] = [0.02, 0.06, 0.09]  # rises past 5 cm at frame 8, flat part 0..9
+    heel["left"][13:15] = 0.08  # the landing: first half of the left's flat part 13..21
     plan = FootPlan.from_timeline(lab, centre, yaw, 30.0, heel_height=heel)
     r, left = plan.footfalls
     assert (r.foot, r.start, r.heel_off, r.end) == ("right", 0, 8, 13)
     assert (left.foot, left.start, left.heel_off, left.end) == ("left", 13, 22, 26)
     plain = FootPlan.from_timeline(lab, centre, yaw, 30.0)
     assert plain.footfalls[0].heel_off == 10
+    assert HEEL_LIFT == 0.05  # the default: at 1 cm the frame-7 rise of 2 cm would lift it
+    low = FootPlan.from_timeline(lab, centre, yaw, 30.0, heel_height=heel, heel_lift=0.01)
+    assert low.footfalls[0].heel_off == 7
 
 
 def test_from_timeline_ends_a_footfall_when_the_toe_pushes_off_but_leaves_a_foot_down():

@@ -383,9 +383,9 @@ def test_the_heel_rises_in_the_toe_part_as_in_the_style(model):
 
 def test_a_timeline_walk_reads_back_in_its_plans_phases(refined):
     """The contact detector reads a walk refined on its own timeline in the phases its plan
-    implies: the plan rolls each foot onto its toe where the sample's heel has risen past the
-    detector's own heel-off height (``synthesis.HEEL_LIFT``; with a 1-cm lift, 2 of 3 frames
-    agreed)."""
+    implies: the plan rolls each foot onto its toe where the back of the sample's heel has
+    risen 5 cm (``plan.HEEL_LIFT``), about as far as the detector's heel point, the ankle, must
+    rise to read as lifted (with a 1-cm lift, 2 of 3 frames agreed)."""
     from torchtexture.analysis.phases import detect_contacts
 
     for m, plan in zip(refined.motions, refined.plans, strict=True):

@@ -48,6 +48,15 @@ SIDES = ("left", "right")
 PLAN_FORMAT = "torchtexture.FootPlan"
 PLAN_VERSION = 1
 
+#: m: a timeline plan rolls a foot onto its toe where the back of the sample's heel has risen
+#: this far in the second half of its flat part (:meth:`FootPlan.from_timeline`'s default
+#: ``heel_lift``). The contact detector, which labelled the takes the style was sampled from,
+#: reads a heel as down until its point (the ankle joint) is 3.5 cm up — the back of the heel
+#: rises further as the foot rolls about its toe; at 1 cm the plans' toe parts began 3-7
+#: frames before the refined walks' heels read as lifted (normal walk: 0.66 of frames as
+#: planned; 5 cm: 0.96, skate 0.72 → 0.24 mm; 3.5 cm: 0.89)
+HEEL_LIFT = 0.05
+
 
 class PlanError(TorchTextureError, ValueError):
     """A foot plan that cannot be walked or read: names the footfall (and file and line)."""
@@ -365,7 +374,7 @@ class FootPlan:
                       yaw: Mapping[str, np.ndarray], fps: float, floor: float = 0.0,
                       overlap: int = 0, name: str = "timeline",
                       heel_height: Mapping[str, np.ndarray] | None = None,
-                      heel_lift: float = 0.01,
+                      heel_lift: float = HEEL_LIFT,
                       toe_height: Mapping[str, np.ndarray] | None = None,
                       toe_lift: float = 0.04, max_flight: int = 0) -> FootPlan:
         """Footfalls from a phase timeline (e.g. a raw sample's) and where its feet are.

@@ -310,7 +310,7 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
     own = None if isinstance(generator, torch.Generator) else _own_draws(tables, T, generator)
     # the paper's axis-aligned kernels do not regress the value on its conditioning (β = 0):
     # their kernels' centres are the data values themselves, so no β·c is computed
-    regress = [bool(lt.beta.abs().amax() > 0) for lt in tables.levels]
+    regress = [lt.beta.numel() > 0 and bool(lt.beta.abs().amax() > 0) for lt in tables.levels]
     for t in tqdm(range(T), desc="sampling", unit="frame", disable=not progress, leave=False):
         n_av = min(t, N)
         cur = hist[t]  # (B, K, D)

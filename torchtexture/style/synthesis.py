@@ -31,14 +31,6 @@ from .sampler import sample_bands
 from .window_density import WindowDensity
 
 MAX_FLIGHT = 0.25  # s: a timeline plan's flights up to this long are closed (a walk has none)
-#: m: a timeline plan rolls a foot onto its toe where the sample's heel has risen this far in the
-#: second half of its flat part (:meth:`FootPlan.from_timeline`'s ``heel_lift``). The contact
-#: detector, which labelled the takes the style was sampled from, reads a heel as down until its
-#: point (the ankle joint) is 3.5 cm up — the back of the heel, whose height this is, rises
-#: further as the foot rolls about its toe; at 1 cm the plans' toe parts began 3-7 frames
-#: before the refined walks' heels read as lifted (normal walk: 0.66 of frames as planned;
-#: 5 cm: 0.96, skate 0.72 → 0.24 mm)
-HEEL_LIFT = 0.05
 
 
 def character_seed(seed: int, index: int) -> int:
@@ -253,7 +245,7 @@ def _lowest(pos: np.ndarray, wrot: np.ndarray, points: dict) -> dict:
 def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> list[FootPlan]:
     """Per raw sample, the plan of its own timeline with each foot pinned where it put it
     (flights of up to :data:`MAX_FLIGHT` s closed, the heel lifted where the sample's has risen
-    :data:`HEEL_LIFT`, see :meth:`FootPlan.from_timeline`)."""
+    :data:`~torchtexture.style.plan.HEEL_LIFT`, see :meth:`FootPlan.from_timeline`)."""
     skel = model.spec_.skeleton
     fd = find_feet(skel, model.feet)
     overlap = int(round(model.gait_.overlap * model.fps))
@@ -272,7 +264,7 @@ def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> li
         plans.append(FootPlan.from_timeline(
             lab.numpy(), centre, yaw, model.fps, 0.0, overlap, name="timeline",
             heel_height=_lowest(pos, wrot, back), toe_height=_lowest(pos, wrot, ball),
-            heel_lift=HEEL_LIFT, max_flight=int(round(MAX_FLIGHT * model.fps))).tidied())
+            max_flight=int(round(MAX_FLIGHT * model.fps))).tidied())
     return plans
 
 
