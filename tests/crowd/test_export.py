@@ -118,6 +118,34 @@ def test_manifest_figures_are_the_check_of_the_files(crowd) -> None:
     assert worst["skate_mm"] == max(e["check"]["skate_mm"] for e in manifest["characters"])
 
 
+def test_missed_footfalls_are_said(crowd) -> None:
+    """The crowd command names every walker whose refinement missed footfalls, with how many
+    and the worst error, as the manifest has them; nothing when none missed."""
+    import copy
+
+    from torchtexture.crowd.summary import missed_summary
+
+    _, manifest, _ = crowd
+    m = copy.deepcopy(manifest)
+    for c in m["characters"]:
+        c["refinement"]["missed"] = []
+    assert missed_summary(m) == ""
+    m["characters"][1]["refinement"]["missed"] = [
+        {"footfall": 4, "foot": "left", "frames": [31, 82], "max_mm": 314.2},
+        {"footfall": 5, "foot": "right", "frames": [82, 161], "max_mm": 12.5}]
+    text = missed_summary(m)
+    name = m["characters"][1]["name"]
+    total = m["characters"][1]["refinement"]["footfalls"]
+    assert text.splitlines()[0].startswith(f"1 of {N} walkers missed footfalls")
+    assert f"{name}: 2 of {total} footfalls missed, worst by 314.2 mm" in text
+    assert "left 31..82, right 82..161" in text
+    assert m["characters"][0]["name"] not in text
+    # the real export: exactly the walkers whose manifest entry lists a miss are named
+    said = missed_summary(manifest)
+    for c in manifest["characters"]:
+        assert (f"{c['name']}:" in said) == bool(c["refinement"]["missed"])
+
+
 def test_same_seed_same_files_other_seed_differs(crowd, tmp_path) -> None:
     out, _, _ = crowd
     again, _ = _export(out / "style.pt", tmp_path / "again")

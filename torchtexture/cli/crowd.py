@@ -37,6 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..crowd.export import export
     from ..crowd.layout import CrowdError
+    from ..crowd.summary import missed_summary
 
     if args.steps is not None:
         raise CrowdError("--steps is not used by crowd: every plan lasts --seconds")
@@ -50,6 +51,9 @@ def run(args: argparse.Namespace) -> int:
                       radius=args.radius, area=args.area, preview=not args.no_preview,
                       plan_options=opts)
     print(manifest["summary"])
+    missed = missed_summary(manifest)
+    if missed:
+        print(missed)
     moved = len(manifest["replaced"])
     print(f"least root-to-root distance over time: {manifest['min_root_distance_m']:.2f} m"
           + (f" ({moved} character(s) moved to a free lane)" if moved else ""))

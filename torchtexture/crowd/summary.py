@@ -50,6 +50,26 @@ def summary_table(manifest: dict) -> str:
     return markdown_table(["take"] + [h for _, h, _ in COLUMNS], body)
 
 
+def missed_summary(manifest: dict) -> str:
+    """One line per character whose refinement missed footfalls (how many, the worst by how
+    much), or ``""`` when every footfall was met."""
+    lines = []
+    for c in manifest["characters"]:
+        missed = c["refinement"]["missed"]
+        if missed:
+            worst = max(f["max_mm"] for f in missed)
+            frames = ", ".join(f"{f['foot']} {f['frames'][0]}..{f['frames'][1]}"
+                               for f in missed[:3]) + (", …" if len(missed) > 3 else "")
+            lines.append(f"{c['name']}: {len(missed)} of {c['refinement']['footfalls']} "
+                         f"footfalls missed, worst by {worst:.1f} mm (frames {frames})")
+    if not lines:
+        return ""
+    n = len(manifest["characters"])
+    return (f"{len(lines)} of {n} walkers missed footfalls (listed per character in "
+            "manifest.json; more --iterations or another --seed may meet them):\n"
+            + "\n".join(lines))
+
+
 def versions() -> dict:
     """Versions of torchtexture, torch and mujoco (and numpy)."""
     out = {}
