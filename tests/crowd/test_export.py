@@ -4,6 +4,7 @@ walkers kept apart (files rewritten), the preview of cut-down takes."""
 
 from __future__ import annotations
 
+import copy
 import json
 import shlex
 from pathlib import Path
@@ -16,6 +17,7 @@ from torchtexture.cli import main
 from torchtexture.crowd.export import _PREVIEW_FPS, _PreviewFrames, export
 from torchtexture.crowd.gltf import read_gltf_summary
 from torchtexture.crowd.preview import render_preview
+from torchtexture.crowd.summary import missed_summary
 from torchtexture.physics import build_humanoid, check
 from torchtexture.style.plan import FootPlan
 
@@ -121,10 +123,6 @@ def test_manifest_figures_are_the_check_of_the_files(crowd) -> None:
 def test_missed_footfalls_are_said(crowd) -> None:
     """The crowd command names every walker whose refinement missed footfalls, with how many
     and the worst error, as the manifest has them; nothing when none missed."""
-    import copy
-
-    from torchtexture.crowd.summary import missed_summary
-
     _, manifest, _ = crowd
     m = copy.deepcopy(manifest)
     for c in m["characters"]:
@@ -138,9 +136,14 @@ def test_missed_footfalls_are_said(crowd) -> None:
     total = m["characters"][1]["refinement"]["footfalls"]
     assert text.splitlines()[0].startswith(f"1 of {N} walkers missed footfalls")
     assert f"{name}: 2 of {total} footfalls missed, worst by 314.2 mm" in text
-    assert "left 31..82, right 82..161" in text
+    assert "(left 31..82, right 82..161)" in text
     assert m["characters"][0]["name"] not in text
-    # the real export: exactly the walkers whose manifest entry lists a miss are named
+    m["characters"][1]["refinement"]["missed"] += [
+        {"footfall": k, "foot": "left", "frames": [200 + k, 210 + k], "max_mm": 6.0}
+        for k in (8, 10)]
+    assert "4 of" in missed_summary(m) and "right 82..161, left 208..218, …)" in missed_summary(m)
+    # the real export (20 steps: some of its walkers may miss, or none): exactly the walkers
+    # whose manifest entry lists a miss are named
     said = missed_summary(manifest)
     for c in manifest["characters"]:
         assert (f"{c['name']}:" in said) == bool(c["refinement"]["missed"])

@@ -51,22 +51,21 @@ def summary_table(manifest: dict) -> str:
 
 
 def missed_summary(manifest: dict) -> str:
-    """One line per character whose refinement missed footfalls (how many, the worst by how
-    much), or ``""`` when every footfall was met."""
+    """A header, then one line per character whose refinement missed footfalls (how many,
+    the worst error, the frames of the first three), or ``""`` when every footfall was met."""
     lines = []
     for c in manifest["characters"]:
         missed = c["refinement"]["missed"]
         if missed:
             worst = max(f["max_mm"] for f in missed)
-            frames = ", ".join(f"{f['foot']} {f['frames'][0]}..{f['frames'][1]}"
-                               for f in missed[:3]) + (", …" if len(missed) > 3 else "")
+            where = ", ".join(f"{f['foot']} {f['frames'][0]}..{f['frames'][1]}"
+                              for f in missed[:3]) + (", …" if len(missed) > 3 else "")
             lines.append(f"{c['name']}: {len(missed)} of {c['refinement']['footfalls']} "
-                         f"footfalls missed, worst by {worst:.1f} mm (frames {frames})")
+                         f"footfalls missed, worst by {worst:.1f} mm ({where})")
     if not lines:
         return ""
-    n = len(manifest["characters"])
-    return (f"{len(lines)} of {n} walkers missed footfalls (listed per character in "
-            "manifest.json; more --iterations or another --seed may meet them):\n"
+    return (f"{len(lines)} of {manifest['n']} walkers missed footfalls (listed per character "
+            "in manifest.json; more --iterations or another --seed may meet them):\n"
             + "\n".join(lines))
 
 
