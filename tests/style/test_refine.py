@@ -357,7 +357,6 @@ def test_the_heel_rises_in_the_toe_part_as_in_the_style(model):
     high as the style's does that long before toe off, so the contact detector reads the foot
     on its toe where the plan has it (straight plans: 72 % / 55 % of the planned toe frames
     read as toe without this; flat-footed in place: 8 % / 1 %)."""
-    from torchtexture.analysis.gait import heel_back
     from torchtexture.analysis.phases import LEFT_TOE, RIGHT_TOE, detect_contacts
     from torchtexture.style.refine import plan_targets
 
@@ -368,7 +367,7 @@ def test_the_heel_rises_in_the_toe_part_as_in_the_style(model):
     tg = plan_targets([plan], prob.geom, FAST, torch.float64, g)
     f = next(f for f in plan.footfalls if f.heel_off < f.end - 1)
     i = ("left", "right").index(f.foot)
-    back = heel_back(prob.geom.soles[f.foot])
+    back = prob.geom.soles[f.foot].heel_back
     low = tg.low[0, f.end - 1, i].numpy()
     want = g.heel_floor(np.array([1.0]) / plan.fps, np.array([f.end - f.heel_off]) / plan.fps)
     assert low[back] == pytest.approx(plan.floor + float(want[0]))

@@ -174,7 +174,7 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
     fd = contacts[0].feet
     fwd_axis = {s: flat_foot(skel, fd[s]).forward for s in SIDES}
     soles = {s: sole(skel, fd[s]) for s in SIDES}
-    backs = {s: heel_back(soles[s]) for s in SIDES}
+    backs = {s: soles[s].heel_back for s in SIDES}
     swing: list[list[float]] = [[] for _ in range(SWING_BINS)]
     heel_up: list[list[float]] = [[] for _ in range(HEEL_FRAMES)]
     heel_lift: list[list[float]] = [[] for _ in range(HEEL_FRAMES)]
@@ -279,11 +279,6 @@ def gait_statistics(motions: Sequence, contacts: Sequence[Contacts] | None = Non
         _medians(landing), _medians(liftoff), _one_rate(motions),
         (_per_foot_mean(root_along), _per_foot_mean(root_across)),
         _medians(heel_up), _medians(heel_lift))
-
-
-def heel_back(so) -> np.ndarray:
-    """``(P,)`` bool: the back corners of a sole's heel box."""
-    return (np.asarray(so.part) == "heel") & ~np.asarray(so.front, bool)
 
 
 def _per_foot_mean(per_foot: Mapping[str, Sequence[float]]) -> float:

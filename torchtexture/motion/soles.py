@@ -164,6 +164,11 @@ class Sole:
         part = np.asarray(self.part)
         return part == "toe" if (part == "toe").any() else np.asarray(self.front, bool)
 
+    @property
+    def heel_back(self) -> np.ndarray:
+        """``(P,)`` bool: the back corners of the heel box."""
+        return (np.asarray(self.part) == "heel") & ~np.asarray(self.front, bool)
+
 
 def sole(skel: Skeleton, foot: Foot, params: SoleParams | None = None) -> Sole:
     """The bottom corners of ``foot``'s boxes as one :class:`Sole` (4 or 8 points)."""

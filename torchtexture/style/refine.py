@@ -49,7 +49,7 @@ import torch
 from tqdm.auto import tqdm
 
 from .._heap import keep_freed_memory
-from ..analysis.gait import GaitStats, heel_back
+from ..analysis.gait import GaitStats
 from ..motion.features import ROOT_DERIVED, FeatureSpec
 from ..motion.limbs import Limbs, limb_points
 from ..motion.soles import FlatFoot, Sole
@@ -308,6 +308,7 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
     planted = np.zeros((B, T, 2), bool)
     path = np.zeros((B, T, 3))
     has_path = np.zeros(B, bool)
+    backs = {s: np.flatnonzero(geom.soles[s].heel_back) for s in SIDES}
     for b, plan in enumerate(plans):
         if plan.frames != T:
             raise ValueError("every plan of one refinement must have the same number of frames")
@@ -362,7 +363,7 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
             low[b, planted[b, :, i], i] = plan.floor
             tmask[b, planted[b, :, i], i] = False
             if swing is not None and swing.heel_rise:
-                back = np.flatnonzero(heel_back(geom.soles[s]))
+                back = backs[s]
                 for f in own:
                     if f.heel_off < f.end:
                         t = np.arange(f.heel_off, f.end)

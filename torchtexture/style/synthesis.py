@@ -18,7 +18,7 @@ import numpy as np
 import torch
 
 from .._signal import moving_average
-from ..analysis.gait import GaitStats, foot_yaw, gait_statistics, heel_back
+from ..analysis.gait import GaitStats, foot_yaw, gait_statistics
 from ..analysis.phases import phase_progress
 from ..motion.features import ROOT_DERIVED, RootStart
 from ..motion.feet import find_feet
@@ -253,7 +253,7 @@ def timeline_plans(model, motions: Sequence[Motion], phases: torch.Tensor) -> li
     back, ball = {}, {}  # the heel box's back corners, the ball points: joint, local (n, 3)
     for s in SIDES:
         so = sole(skel, fd[s])
-        sel = heel_back(so)
+        sel = so.heel_back
         back[s] = (int(so.joints[sel][0]), so.local[sel])
         ball[s] = (int(so.joints[so.ball][0]), so.local[so.ball])
     plans = []
