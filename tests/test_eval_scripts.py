@@ -61,3 +61,14 @@ def test_refine_report(tmp_path):
     assert (tmp_path / "refine_report.md").read_text().startswith("### normal walk")
     for name in ("feet_normal.png", "pin_error_normal.png"):
         assert (tmp_path / name).stat().st_size > 10_000
+
+
+def test_seed_report(tmp_path):
+    text = run("seed_report.py", str(tmp_path), "--seeds", "0,1", "--n", "1", "--seconds", "2",
+               "--styles", "normal", "--plans", "timeline")
+    rows = [ln for ln in text.splitlines() if ln.startswith("| normal walk | timeline |")]
+    assert [r.split("|")[3].strip() for r in rows] == ["0", "1", "**all**"]
+    report = json.loads((tmp_path / "seed_report.json").read_text())
+    a, b = report["rows"]["normal/timeline"]
+    assert a["footfalls"] > 0 and b["footfalls"] > 0 and a["seed"] == 0 and b["seed"] == 1
+    assert (tmp_path / "seed_report.md").read_text().count("\n| normal walk") == 3

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from torchtexture import StyleModel
-from torchtexture.analysis.phases import LEFT_FLAT, LEFT_TOE, RIGHT_FLAT, RIGHT_TOE
+from torchtexture.analysis.phases import FLIGHT, LEFT_FLAT, LEFT_TOE, RIGHT_FLAT, RIGHT_TOE
 from torchtexture.style.plan import HEEL_LIFT, Footfall, FootPlan, PlanError
 
 
@@ -126,6 +126,31 @@ def test_from_timeline_closes_short_flights_with_the_foot_down_before():
     assert not down[:2].any() and not down[-3:].any()
     plain = FootPlan.from_timeline(lab, centre, yaw, 30.0)
     assert plain.footfalls[0].end == 13
+
+
+def test_from_timeline_keeps_two_footfalls_of_a_foot_the_sample_moved_between_them():
+    """A short flight between two footfalls of one foot joins them into one — unless the
+    sample moved that foot more than ``max_glide`` (15 cm) from one to the other: then it
+    stepped (a hop), and one footfall would pin it at the mean of two places. Between
+    footfalls of the two feet the flight is closed however the first foot moved."""
+    lab = np.array([RIGHT_FLAT] * 8 + [FLIGHT] * 3 + [RIGHT_FLAT] * 9)
+    T = len(lab)
+    centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
+    yaw = {"left": np.zeros(T), "right": np.zeros(T)}
+    (one,) = FootPlan.from_timeline(lab, centre, yaw, 30.0, max_flight=4).footfalls
+    assert (one.start, one.end) == (0, 20)
+    centre["right"][8:, 1] = np.linspace(0.45, 0.65, T - 8)  # 0.3 → 0.50 m by the landing
+    first, second = FootPlan.from_timeline(lab, centre, yaw, 30.0, max_flight=4).footfalls
+    assert (first.end, second.start) == (8, 11)
+    assert second.position[1] > first.position[1] + 0.15
+    assert len(FootPlan.from_timeline(lab, centre, yaw, 30.0, max_flight=4,
+                                      max_glide=0.25).footfalls) == 1
+    hand = np.array([RIGHT_FLAT] * 8 + [RIGHT_TOE] * 3 + [FLIGHT] * 3 + [LEFT_FLAT] * 9)
+    T = len(hand)
+    centre = {"left": np.tile([0.1, 1.0], (T, 1)), "right": np.tile([-0.1, 0.3], (T, 1))}
+    centre["right"][11:, 1] = np.linspace(0.4, 0.8, T - 11)
+    yaw = {"left": np.zeros(T), "right": np.zeros(T)}
+    assert FootPlan.from_timeline(hand, centre, yaw, 30.0, max_flight=4).footfalls[0].end == 14
 
 
 def test_from_timeline_lifts_a_heel_the_sample_lifts():
@@ -355,13 +380,29 @@ def test_timeline_plans_leave_no_frame_without_a_foot_down_where_the_timeline_ha
         lost.append((want & ~down).sum() / want.sum())
     assert max(lost) < 0.03, lost
     # and its short flights between the two feet's footfalls are closed (the funky walk's
-    # takes' flights are a foot gliding on the floor)
+    # takes' flights are a foot gliding on the floor) but between two footfalls of a foot the
+    # sample moved more than ``max_glide`` (15 cm) between them
     from torchtexture.analysis.phases import mask_runs
+    from torchtexture.motion.feet import find_feet
     from torchtexture.style.synthesis import MAX_FLIGHT
 
     longest = int(round(MAX_FLIGHT * model.fps))
-    for plan in plans:
+    fd = find_feet(model.spec_.skeleton, model.feet)
+    closed = opened = 0
+    for plan, m, lab in zip(plans, syn.raw, syn.phases.numpy(), strict=True):
+        pos, _ = m.world()
         heel, toe = plan.contacts()
         down = {s: heel[s] | toe[s] for s in ("left", "right")}
         for a, b in mask_runs(~(down["left"] | down["right"])):
-            assert a == 0 or b == plan.frames or b - a > longest, (a, b)
+            if a == 0 or b == plan.frames or b - a > longest:
+                continue
+            opened += 1
+            moved = []
+            for s in ("left", "right"):
+                c = 0.5 * (pos[:, fd[s].ankle] + pos[:, fd[s].toe])[:, [0, 2]]
+                if down[s][a - 1] and down[s][b]:  # one foot's two footfalls
+                    moved.append(np.linalg.norm(c[b] - c[a - 1]))
+            assert moved and max(moved) > 0.15, (a, b, moved)
+        closed += sum(1 for a, b in mask_runs(lab[:plan.frames] == FLIGHT)
+                      if 0 < a and b < plan.frames and b - a <= longest)
+    assert opened < closed / 2, (opened, closed)

@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from torchtexture import StyleModel
-from torchtexture.analysis.phases import label_segments, phase_progress
+from torchtexture.analysis.phases import label_segments, mask_runs, phase_progress
 from torchtexture.motion.features import ROOT_DERIVED
 from torchtexture.style.sampler import kernel_conditionals
 
@@ -112,6 +112,29 @@ def test_timeline_progress_and_no_repeated_phase():
     lone = PhaseModel.fit([np.array([0] * 4 + [1] * 6)])
     lab, _ = lone.timeline(2, 60, torch.Generator().manual_seed(1))
     assert all(len(set(r.tolist())) == 2 for r in lab)
+
+
+def test_timeline_keeps_no_foot_down_longer_than_the_takes():
+    """A Markov chain over phases lets the left foot stand through left flat ↔ both flat for
+    ever; the takes' longest left stance (10 frames here) bounds the sampled ones."""
+    import dataclasses
+
+    from torchtexture.analysis.phases import BOTH_FLAT, LEFT_FLAT, RIGHT_FLAT
+    from torchtexture.style.phase_model import PhaseModel
+
+    take = np.array([LEFT_FLAT] * 4 + [BOTH_FLAT] * 2 + [LEFT_FLAT] * 4 + [RIGHT_FLAT] * 5
+                    + [LEFT_FLAT] * 4 + [RIGHT_FLAT] * 5 + [LEFT_FLAT] * 3)
+    pm = PhaseModel.fit([take])
+    assert pm.max_down == {"left": 10, "right": 5}
+
+    def longest_left(model: PhaseModel) -> int:
+        lab = model.timeline(20, 300, torch.Generator().manual_seed(3))[0].numpy()
+        return max(b - a for row in lab for a, b in mask_runs(np.isin(row, (LEFT_FLAT,
+                                                                             BOTH_FLAT))))
+
+    assert longest_left(pm) == 10
+    assert longest_left(dataclasses.replace(pm, max_down=None)) > 10
+    assert PhaseModel.from_dict(pm.to_dict()).max_down == pm.max_down
 
 
 def test_progress_of_runs_cut_by_the_take():

@@ -5,6 +5,11 @@ Fitted on the per-frame phase labels of the takes: a Markov chain over phase *se
 complete segments. A sampled timeline picks a start label, then for each segment draws a
 duration from that label's own durations and a successor from the counts, so steps differ in
 length and timing exactly as the actor's did.
+
+A first-order chain does not bound how long a foot stays down: the funky walk's raw timelines
+stood 2.5-3.4 s on one foot (its takes: at most 1.70 s) while the body walked on, and their
+timeline plans then asked for landings 2 m from the standing foot. So a successor that would
+keep a foot down longer than the takes' longest stance of that foot is not chosen.
 """
 
 from __future__ import annotations
@@ -15,7 +20,19 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..analysis.phases import label_segments
+from ..analysis.phases import (
+    BOTH_FLAT,
+    LEFT_FLAT,
+    LEFT_TOE,
+    RIGHT_FLAT,
+    RIGHT_TOE,
+    label_segments,
+    mask_runs,
+)
+
+#: labels with each foot down (flat or on its toe)
+DOWN = {"left": frozenset((LEFT_FLAT, LEFT_TOE, BOTH_FLAT)),
+        "right": frozenset((RIGHT_FLAT, RIGHT_TOE, BOTH_FLAT))}
 
 
 @dataclass(frozen=True)
@@ -25,12 +42,15 @@ class PhaseModel:
         transitions: ``(L, L)`` counts of segment ``labels[a]`` followed by ``labels[b]``.
         durations: per label, observed segment lengths in frames.
         starts: ``(L,)`` counts of each label as a segment start (used for the first phase).
+        max_down: per foot (``"left"``, ``"right"``), the longest run of frames the takes kept
+            it down (runs cut by a take's ends included); ``None``: no bound.
     """
 
     labels: tuple[int, ...]
     transitions: np.ndarray
     durations: tuple[tuple[int, ...], ...]
     starts: np.ndarray
+    max_down: dict[str, int] | None = None
 
     @classmethod
     def fit(cls, label_seqs: Sequence[np.ndarray]) -> PhaseModel:
@@ -51,7 +71,10 @@ class PhaseModel:
                 if k + 1 < len(ss):
                     trans[pos[lab], pos[ss[k + 1][0]]] += 1
         durations = tuple(tuple(c if c else p) for c, p in zip(complete, partial, strict=True))
-        return cls(labels, trans, durations, starts)
+        max_down = {side: max((b - a for seq in label_seqs
+                               for a, b in mask_runs(np.isin(np.asarray(seq), list(down)))),
+                              default=0) for side, down in DOWN.items()}
+        return cls(labels, trans, durations, starts, max_down)
 
     @property
     def typical_durations(self) -> dict[int, float]:
@@ -65,7 +88,9 @@ class PhaseModel:
 
         Each timeline starts at the beginning of a phase drawn like the data's segments; each
         run's duration is drawn from that phase's observed durations; the successor from the
-        observed transitions (never the same phase again: that would only lengthen the run).
+        observed transitions (never the same phase again: that would only lengthen the run),
+        but not one that keeps a foot down that has been down ``max_down`` frames or more
+        (unless every successor would).
 
         Returns:
             labels ``(n, frames)`` int64 and progress ``(n, frames)`` float64 in ``(0, 1)``,
@@ -83,9 +108,12 @@ class PhaseModel:
                 if trans[a].sum() == 0:
                     trans[a, a] = 1.0  # a single phase
         trans = trans / trans.sum(1, keepdim=True)
+        keeps = {side: torch.tensor([lab in down for lab in self.labels])
+                 for side, down in DOWN.items()}
         for b in range(n):
             cur = int(torch.multinomial(start_p, 1, generator=generator))
             t = 0
+            down = dict.fromkeys(DOWN, 0)  # frames each foot has been down until t
             while t < frames:
                 d = self.durations[cur]
                 k = int(torch.randint(len(d), (1,), generator=generator))
@@ -94,7 +122,16 @@ class PhaseModel:
                 labels[b, t:end] = self.labels[cur]
                 progress[b, t:end] = (torch.arange(end - t, dtype=torch.float64) + 0.5) / length
                 t += length
-                cur = int(torch.multinomial(trans[cur], 1, generator=generator))
+                p = trans[cur]
+                if self.max_down is not None:
+                    allowed = torch.ones(L, dtype=torch.bool)
+                    for side in DOWN:
+                        down[side] = down[side] + length if keeps[side][cur] else 0
+                        if down[side] >= self.max_down[side]:
+                            allowed &= ~keeps[side]
+                    if float(p[allowed].sum()) > 0:
+                        p = torch.where(allowed, p, torch.zeros_like(p))
+                cur = int(torch.multinomial(p, 1, generator=generator))
         return labels, progress
 
     def sample(self, n: int, frames: int, generator: torch.Generator) -> torch.Tensor:
@@ -103,10 +140,14 @@ class PhaseModel:
 
     def to_dict(self) -> dict:
         return {"labels": list(self.labels), "transitions": self.transitions.tolist(),
-                "durations": [list(d) for d in self.durations], "starts": self.starts.tolist()}
+                "durations": [list(d) for d in self.durations], "starts": self.starts.tolist(),
+                "max_down": None if self.max_down is None else dict(self.max_down)}
 
     @classmethod
     def from_dict(cls, d: dict) -> PhaseModel:
         return cls(tuple(int(x) for x in d["labels"]), np.asarray(d["transitions"], float),
                    tuple(tuple(int(x) for x in dd) for dd in d["durations"]),
-                   np.asarray(d["starts"], float))
+                   np.asarray(d["starts"], float),
+                   None if d.get("max_down") is None else {
+                       str(k): int(v) for k, v in d["max_down"].items()})
+

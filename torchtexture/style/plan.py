@@ -376,7 +376,8 @@ class FootPlan:
                       heel_height: Mapping[str, np.ndarray] | None = None,
                       heel_lift: float = HEEL_LIFT,
                       toe_height: Mapping[str, np.ndarray] | None = None,
-                      toe_lift: float = 0.04, max_flight: int = 0) -> FootPlan:
+                      toe_lift: float = 0.04, max_flight: int = 0,
+                      max_glide: float = 0.15) -> FootPlan:
         """Footfalls from a phase timeline (e.g. a raw sample's) and where its feet are.
 
         A foot is down with its heel in its own flat phase (and "both flat"), on its toe in its
@@ -400,6 +401,8 @@ class FootPlan:
             heel_height: per foot ``(T,)`` height of the back of the heel (m).
             toe_height: per foot ``(T,)`` height of the lowest point of the toe (m).
             max_flight: the longest flight (frames) that is closed; 0 closes none.
+            max_glide: a flight between two footfalls of one foot stays open where the
+                sample moved that foot more than this (m) from one to the other.
         """
         labels = np.asarray(labels)
         heel = {"left": np.isin(labels, (LEFT_FLAT, BOTH_FLAT)),
@@ -451,6 +454,9 @@ class FootPlan:
                 # and 0.90)
                 before = [s for s in SIDES if down[s][a - 1]]
                 s = next((s for s in before if not down[s][b]), before[0])
+                if down[s][b] and np.linalg.norm(
+                        np.subtract(centre[s][b], centre[s][a - 1])) > max_glide:
+                    continue  # it lands again where the sample swung it: two footfalls
                 toe[s][a:b] = True
         for s in SIDES:
             # a toe part belongs to the footfall before it: drop heel frames after a toe part
