@@ -310,8 +310,8 @@ def _unreachable_plan(model):
     plan = model.plan("straight", steps=6, seed=0)
     ff = list(plan.footfalls)
     f = ff[3]
-    ff[3] = type(f)(f.foot, f.start, f.heel_off, f.end, f.position + np.array([0.0, 0.6]),
-                    f.heading)  # 60 cm further than the step before allows
+    ff[3] = type(f)(f.foot, f.start, f.heel_off, f.end, f.position + np.array([0.0, 0.9]),
+                    f.heading)  # 90 cm further than the step before allows
     return type(plan)(tuple(ff), plan.frames, plan.fps, plan.floor, plan.path, "bad")
 
 

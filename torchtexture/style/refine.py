@@ -27,10 +27,10 @@ of the loop while the step size decays; once the hard weight has reached its las
 ``min_iterations``), a character stops moving when its feet are within ``tolerance`` of
 every target, and is no longer computed; one that is not within it when the schedule's
 ``iterations`` are done goes on for up to ``extra_iterations`` more steps at the schedule's
-last step size. Then a last pass, as the paper's, moves only the
-free leg and the upper body under the same objective without the path term: the root (its
-DOFs and its correction) is frozen on every frame and a leg wherever its foot is down, so
-planted feet stay where the main loop put them.
+last step size (the root height's in full, see ``height_step``). Then a last pass, as the
+paper's, moves only the free leg and the upper body under the same objective without the
+path term: the root (its DOFs and its correction) is frozen on every frame and a leg wherever
+its foot is down, so planted feet stay where the main loop put them.
 
 Everything is batched over characters × bands × DOFs × frames; the kernel sums of the soft
 term are exact and chunked (:mod:`~torchtexture.style.window_density`).
@@ -87,7 +87,11 @@ class RefineParams:
             12 / 5 / 10 / 1 at full steps, 17 / 13 / 14 / 6 at 0.15). At full steps every
             normal walk's pelvis also sinks to the one height its plan allows, the same in
             every walk: the straight plan's diversity 0.654 at 1.0, 0.662 at 0.2, 0.665 at
-            0.15 (raw 0.664).
+            0.15 (raw 0.664). The extra steps of the characters still short of their plan
+            after the schedule (``extra_iterations``) move the height in full steps: a funky
+            sample's pelvis can jump 0.2–0.3 m in a frame (its takes crouch to 0.47 m, but
+            move at most 4 cm a frame), and shorter steps do not bring it back in time (funky
+            timeline, seed 2: 5 footfalls missed, worst 60 mm; in full steps 2, worst 7 mm).
         lr: first Adam step, in band-std units (the root offset: in units of 5 cm);
             lr_end: the last.
         soft, smooth, path: weights of the style, smoothness and root-path terms.
@@ -706,11 +710,12 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
                     p.smooth * tm["smooth"] + p.path * tm["path"])
         opt.zero_grad()
         per_char.sum().backward()  # a stopped character is not computed: its gradient is 0
-        if short_height:
+        short = short_height and i < p.iterations
+        if short:
             with torch.no_grad():
                 h_before = z_low[..., height_cols]  # indexing by a tensor copies
         opt.step()
-        if short_height:
+        if short:
             with torch.no_grad():
                 z_low[..., height_cols] = h_before.lerp_(z_low[..., height_cols],
                                                          p.height_step)
