@@ -12,7 +12,8 @@ sized to ``seconds``) and ``in-place`` (12 steps); every character has its own p
 samples, refined takes and the real takes at the samples' 30 fps (reference frame dropped,
 ``StyleModel.prepare``) all go through ``torchtexture.physics.check``. Then: contacts read back
 by the same detector as the real takes (``style_report.contact_summary``), style kept (Figure 4
-log-density ratio, band energies, not a copy, diversity, as in ``eval/style_report.py``), the
+log-density ratio, band energies, not a copy, diversity, as in ``eval/style_report.py``), how
+the pelvis height moves from frame to frame (its jumps are a glitch no foot figure shows), the
 dynamic check's time upright on a few characters, the speed of batched sample + refine (each
 size in its own process, so peak RSS is that size's), a held-out check (fit on 35_01, 35_02 as
 the reference) and figures. Writes ``refine_report.json``, ``refine_report.md`` and PNGs to OUT.
@@ -148,6 +149,22 @@ def footfall_figures(fits) -> dict:
     return {"planted_mean_mm": float(np.mean([f.mean_mm for f in fits])),
             "planted_max_mm": float(max(f.max_mm for f in fits)), "footfalls": len(fits),
             "missed": int(sum(f.missed for f in fits))}
+
+
+PELVIS_JUMP = 0.05  # m in one frame: a take whose pelvis moves more has a visible jump
+
+
+def pelvis_figures(motions) -> dict:
+    """How the pelvis (root) height moves from frame to frame: the largest and 99th
+    percentile change in a frame (m), vertical acceleration (m/s², second difference), and
+    how many takes have a change of more than :data:`PELVIS_JUMP` in one frame."""
+    dh = [np.abs(np.diff(m.root_positions()[:, 1])) for m in motions]
+    acc = [np.abs(np.diff(m.root_positions()[:, 1], 2)) * m.fps ** 2 for m in motions]
+    d, a = np.concatenate(dh), np.concatenate(acc)
+    return {"jump_max_m": float(d.max()), "jump_p99_m": float(np.percentile(d, 99)),
+            "accel_p99": float(np.percentile(a, 99)), "accel_max": float(a.max()),
+            "takes_with_jump": int(sum(x.max() > PELVIS_JUMP for x in dh)),
+            "takes": len(motions)}
 
 
 def check_rows(motions, plans, hum) -> list[dict]:
@@ -293,7 +310,8 @@ def report_style(key: str, args, params: RefineParams) -> dict:
     real_sum = summarise(real_rows)
     ref = StyleRef(model, real)
     out = {"style": name, "takes": list(takes), "fit_s": fit_s, "real": real_sum,
-           "real_contacts": contact_summary(real), "real_style": ref.real_score(), "plans": {}}
+           "real_contacts": contact_summary(real), "real_style": ref.real_score(),
+           "real_pelvis": pelvis_figures(real), "plans": {}}
     keep = None
     for kind in args.plans:
         t0 = time.perf_counter()
@@ -312,6 +330,7 @@ def report_style(key: str, args, params: RefineParams) -> dict:
              "contacts": {"raw": plan_contacts(syn.raw, plans, phases),
                           "refined": plan_contacts(syn.motions, plans, phases)},
              "style": {"raw": ref.score(syn.raw), "refined": ref.score(syn.motions)},
+             "pelvis": {"raw": pelvis_figures(syn.raw), "refined": pelvis_figures(syn.motions)},
              "history": res.history, "rejected_plan_seeds": rejected}
         print(f"[{name} / {kind}] {args.n} × {d['seconds']:.2f} s: sample+refine {wall:.1f} s, "
               f"iterations {d['iterations_mean']:.1f}, converged {d['converged']}/{args.n}",
@@ -555,6 +574,19 @@ def style_tables(r: dict, args) -> str:
                       f"{w['diversity_median']:.3f} "
                       f"{'met' if s['diversity_median'] >= w['diversity_median'] else 'NOT met'}")
         L.append(f"- style targets, {kind} refined: " + "; ".join(ok))
+    L.append(f"\nPelvis height from frame to frame (root y at 30 fps: the largest and 99th "
+             f"percentile change in one frame, vertical acceleration; not an issue target — a "
+             f"jump of more than {PELVIS_JUMP * 100:g} cm in a frame is a visible glitch):\n")
+    L.append("| takes | largest change in a frame (m) | 99th pct (m) | vertical accel 99th pct "
+             "(m/s²) | vertical accel max (m/s²) | takes with a jump |")
+    L.append("|---|---:|---:|---:|---:|---:|")
+
+    def prow(label, q):
+        return (f"| {label} | {q['jump_max_m']:.3f} | {q['jump_p99_m']:.3f} | "
+                f"{q['accel_p99']:.1f} | {q['accel_max']:.1f} | "
+                f"{q['takes_with_jump']} of {q['takes']} |")
+
+    L += real_and_plan_rows(prow, r["real_pelvis"], r["plans"], "pelvis")
     if "dynamic" in r:
         dy = r["dynamic"]
         L.append(f"\nDynamic check (`physics.dynamics.track`, time upright; the first "

@@ -54,7 +54,7 @@ def test_refine_report(tmp_path):
                "--iterations", "20", "--styles", "normal", "--plans", "timeline",
                "--skip-dynamic", "--skip-speed", "--skip-heldout")
     assert "### normal walk" in text and "timeline: refined (worst character)" in text
-    assert "- targets, timeline" in text and "Style kept" in text
+    assert "- targets, timeline" in text and "Style kept" in text and "Pelvis height" in text
     report = json.loads((tmp_path / "refine_report.json").read_text())
     plan = report["styles"]["normal"]["plans"]["timeline"]
     assert plan["refined"]["mean"]["footfalls"] > 0 and plan["history"]

@@ -452,3 +452,22 @@ def test_refined_feet_come_in_to_land_as_the_styles_do(model, refined):
     assert len(ratios) >= 8
     assert np.median(ratios) > prm.landing_min - 0.05, np.round(ratios, 2)
     assert np.median(ratios) < 1.1, np.round(ratios, 2)
+
+
+def test_root_accel_y_holds_a_jumping_pelvis(walk_131_01):
+    """The funky walk's raw pelvis jumps (a crouch entered in a frame); ``root_accel_y``
+    bounds the refined pelvis' vertical acceleration, which the feet alone leave as sampled."""
+    model = StyleModel().fit(walk_131_01)
+
+    def worst(params: RefineParams) -> tuple[float, float]:
+        syn = model.synthesize(3, seconds=4, seed=0, refine=True, refine_params=params)
+        acc = [np.abs(np.diff(m.root_positions()[:, 1], 2)).max() * m.fps ** 2
+               for m in (*syn.raw, *syn.motions)]
+        return max(acc[:3]), max(acc[3:])
+
+    raw, free = worst(RefineParams())
+    _, held = worst(RefineParams(root_accel_y=40.0))
+    assert raw > 80 and free > 80, (raw, free)
+    assert held < 48, held
+    with pytest.raises(ValueError, match="root_accel_y"):
+        model.synthesize(1, seconds=1, refine=True, refine_params=RefineParams(root_accel_y=-1))

@@ -143,6 +143,14 @@ class RefineParams:
             penalise it — or the sampled path's own acceleration at that frame where higher —
             so feet are not reached by jerking the pelvis (real normal walks at 30 fps peak at
             5–14, raw samples at about 9).
+        root_accel_y: ``None`` (default), or the root's vertical acceleration (m/s²) above
+            which the hard terms penalise it, with no allowance for the sample's own: a
+            sampled pelvis can jump (the funky walk's by up to 0.37 m in a frame; its takes'
+            move at most 4.4 cm a frame, 11.8 m/s² at most), and the feet do not ask for it
+            back. At 40 (20 funky characters per plan, seed 0): refined walkers with a jump
+            over 5 cm in a frame 9–14 → 3–5 of 20, the largest 0.32–0.37 → 0.16 m, but 2–3
+            footfalls missed per plan (worst 22 mm) against none; the normal walk's pelvis
+            stays under 23 m/s² raw, so it is untouched. Not the default for that reason.
     """
 
     iterations: int = 150
@@ -171,6 +179,7 @@ class RefineParams:
     miss: float = 0.005
     window: int = 4
     root_accel: float = 8.0
+    root_accel_y: float | None = None
     betas: tuple[float, float] = (0.9, 0.999)
     eps: float = 1e-8
     offset_levels: tuple[int, ...] = (1, 4, 16, 64)
@@ -562,6 +571,10 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         raise ValueError(f"offset_levels must be frame counts ≥ 1, got {p.offset_levels!r}")
     if not (math.isfinite(p.upper_step) and p.upper_step >= 0):
         raise ValueError(f"upper_step must be a finite fraction ≥ 0, got {p.upper_step!r}")
+    if p.root_accel_y is not None and not (math.isfinite(p.root_accel_y)
+                                           and p.root_accel_y > 0):
+        raise ValueError(f"root_accel_y must be None or a finite acceleration > 0 (m/s²), "
+                         f"got {p.root_accel_y!r}")
     if not (math.isfinite(p.height_step) and p.height_step >= 0):
         raise ValueError(f"height_step must be a finite fraction ≥ 0, got {p.height_step!r}")
     if not (math.isfinite(p.landing_min) and 0 <= p.landing_min <= 1):
@@ -662,6 +675,12 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
             own = ((path_xz[:, 2:] - 2 * path_xz[:, 1:-1] + path_xz[:, :-2]).norm(dim=-1)
                    * fps2).clamp(min=p.root_accel)
         accel = torch.relu(acc - own).pow(2).mean(-1) if T > 2 else fl * 0.0
+        if p.root_accel_y is not None and T > 2:
+            # a sampled pelvis that jumps (the funky walk's, by up to 0.37 m in a frame):
+            # no allowance for the sample's own here
+            ry = world[..., 0, 1]
+            acc_y = (ry[:, 2:] - 2 * ry[:, 1:-1] + ry[:, :-2]).abs() * fps2
+            accel = accel + torch.relu(acc_y - p.root_accel_y).pow(2).mean(-1)
         path_err = ((root_xz - rows(tg.path, sel)[..., :2]).pow(2).sum(-1).mean(-1) / 0.1**2
                     * rows(tg.has_path, sel).to(dtype))
         with torch.no_grad():
