@@ -157,10 +157,17 @@ PELVIS_JUMP = 0.05  # m in one frame: a take whose pelvis moves more has a visib
 def pelvis_figures(motions) -> dict:
     """How the pelvis (root) height moves from frame to frame: the largest and 99th
     percentile change in a frame (m), vertical acceleration (m/s², second difference), and
-    how many takes have a change of more than :data:`PELVIS_JUMP` in one frame."""
-    dh = [np.abs(np.diff(m.root_positions()[:, 1])) for m in motions]
-    acc = [np.abs(np.diff(m.root_positions()[:, 1], 2)) * m.fps ** 2 for m in motions]
-    d, a = np.concatenate(dh), np.concatenate(acc)
+    how many takes have a change of more than :data:`PELVIS_JUMP` in one frame (takes of
+    fewer than 3 frames are left out; NaN if none is left)."""
+    ys = [(m.root_positions()[:, 1], m.fps) for m in motions]
+    ys = [(y, fps) for y, fps in ys if len(y) >= 3]
+    if not ys:
+        nan = float("nan")
+        return {"jump_max_m": nan, "jump_p99_m": nan, "accel_p99": nan, "accel_max": nan,
+                "takes_with_jump": 0, "takes": len(motions)}
+    dh = [np.abs(np.diff(y)) for y, _ in ys]
+    d = np.concatenate(dh)
+    a = np.concatenate([np.abs(np.diff(y, 2)) * fps ** 2 for y, fps in ys])
     return {"jump_max_m": float(d.max()), "jump_p99_m": float(np.percentile(d, 99)),
             "accel_p99": float(np.percentile(a, 99)), "accel_max": float(a.max()),
             "takes_with_jump": int(sum(x.max() > PELVIS_JUMP for x in dh)),

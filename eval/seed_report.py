@@ -106,8 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     report = {"settings": {"seeds": seeds, "n": args.n, "seconds": args.seconds,
                            "styles": styles, "plans": plans}, "machine": describe(),
               "rows": {}}
-    lines = [f"Feet over sampling seeds: {args.n} characters × {args.seconds:g} s per style, "
-             f"plan and seed; {describe()}.\n", HEAD, "|---|---|" + "---:|" * 8]
+    lines = [f"Feet over sampling seeds: {args.n} characters per style, plan and seed "
+             f"({args.seconds:g} s; straight and in-place plans 12 steps, as in the refine "
+             f"report); {describe()}.\n", HEAD, "|---|---|" + "---:|" * 8]
 
     def save() -> None:
         report["wall_s"] = time.perf_counter() - t_all

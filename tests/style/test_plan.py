@@ -388,7 +388,7 @@ def test_timeline_plans_leave_no_frame_without_a_foot_down_where_the_timeline_ha
 
     longest = int(round(MAX_FLIGHT * model.fps))
     fd = find_feet(model.spec_.skeleton, model.feet)
-    closed = opened = 0
+    short_flights = opened = 0
     for plan, m, lab in zip(plans, syn.raw, syn.phases.numpy(), strict=True):
         pos, _ = m.world()
         heel, toe = plan.contacts()
@@ -403,6 +403,6 @@ def test_timeline_plans_leave_no_frame_without_a_foot_down_where_the_timeline_ha
                 if down[s][a - 1] and down[s][b]:  # one foot's two footfalls
                     moved.append(np.linalg.norm(c[b] - c[a - 1]))
             assert moved and max(moved) > 0.15, (a, b, moved)
-        closed += sum(1 for a, b in mask_runs(lab[:plan.frames] == FLIGHT)
+        short_flights += sum(1 for a, b in mask_runs(lab[:plan.frames] == FLIGHT)
                       if 0 < a and b < plan.frames and b - a <= longest)
-    assert opened < closed / 2, (opened, closed)
+    assert opened < short_flights / 2, (opened, short_flights)  # most are closed

@@ -116,7 +116,8 @@ def test_timeline_progress_and_no_repeated_phase():
 
 def test_timeline_keeps_no_foot_down_longer_than_the_takes():
     """A Markov chain over phases lets the left foot stand through left flat ↔ both flat for
-    ever; the takes' longest left stance (10 frames here) bounds the sampled ones."""
+    ever; once it has stood the takes' longest left stance (10 frames here), it lifts: a
+    sampled stance passes that by at most the segment that takes it there (4 frames)."""
     import dataclasses
 
     from torchtexture.analysis.phases import BOTH_FLAT, LEFT_FLAT, RIGHT_FLAT
@@ -132,8 +133,8 @@ def test_timeline_keeps_no_foot_down_longer_than_the_takes():
         return max(b - a for row in lab for a, b in mask_runs(np.isin(row, (LEFT_FLAT,
                                                                              BOTH_FLAT))))
 
-    assert longest_left(pm) == 10
-    assert longest_left(dataclasses.replace(pm, max_down=None)) > 10
+    assert 10 <= longest_left(pm) <= 14
+    assert longest_left(dataclasses.replace(pm, max_down=None)) > 14
     assert PhaseModel.from_dict(pm.to_dict()).max_down == pm.max_down
 
 

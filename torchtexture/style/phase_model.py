@@ -8,8 +8,10 @@ length and timing exactly as the actor's did.
 
 A first-order chain does not bound how long a foot stays down: the funky walk's raw timelines
 stood 2.5-3.4 s on one foot (its takes: at most 1.70 s) while the body walked on, and their
-timeline plans then asked for landings 2 m from the standing foot. So a successor that would
-keep a foot down longer than the takes' longest stance of that foot is not chosen.
+timeline plans then asked for landings 2 m from the standing foot. So once a foot has been
+down as long as the takes' longest stance of that foot, no successor that keeps it down is
+chosen (a bound on when a stance may go on, so a run can pass it by the one segment that
+takes it there).
 """
 
 from __future__ import annotations
@@ -145,9 +147,10 @@ class PhaseModel:
 
     @classmethod
     def from_dict(cls, d: dict) -> PhaseModel:
+        """The inverse of :meth:`to_dict`; a dict without ``max_down`` (from before it) gives
+        no bound (``StyleModel`` refits its phase model from the saved labels instead)."""
         return cls(tuple(int(x) for x in d["labels"]), np.asarray(d["transitions"], float),
                    tuple(tuple(int(x) for x in dd) for dd in d["durations"]),
                    np.asarray(d["starts"], float),
                    None if d.get("max_down") is None else {
                        str(k): int(v) for k, v in d["max_down"].items()})
-

@@ -390,7 +390,8 @@ class FootPlan:
         no foot down where the timeline has one down. A run of at most ``max_flight`` frames
         with no foot down between two footfalls is closed: the foot down before it stays
         down on its toe until the other strikes, as in the walking plans, or, where the same
-        foot lands again, through to that landing, one footfall (the funky walk's
+        foot lands again, through to that landing, one footfall — unless the sample moved
+        that foot more than ``max_glide`` from one to the other (the funky walk's
         timelines have 1-7-frame flights, 6 % of their frames; its takes' "flight" frames are
         a foot gliding on the floor, which pinned feet cannot do and swinging ones float
         over).

@@ -18,7 +18,8 @@ character at once::
 box's while it is up — at its planned place on the floor (:mod:`~torchtexture.motion.soles`:
 the corners of the MuJoCo humanoid's foot boxes, so what is pinned is what the check
 measures). *accel*: the root's horizontal acceleration above ``root_accel`` or the
-sampled path's own (the root correction may not jerk the pelvis to reach a foot). *floor*: no
+sampled path's own (the root correction may not jerk the pelvis to reach a foot), and with
+``root_accel_y`` its vertical acceleration above that. *floor*: no
 sole point below the floor at any frame. *clearance*: a foot that is not down stays
 ``approach_height`` above the floor on the frames next to its footfalls and ``clearance``
 above it further away; on a footfall's toe frames the back of the heel is as high as the
@@ -78,8 +79,8 @@ class RefineParams:
             0.5, 0.673 at 0.35, 0.676 at 0.25, raw 0.666). Longer steps smooth more of a
             glitchy style's top band (the funky walk's per angle: 10.7× real at 1.0, 20× at
             0.35, 23× at 0.25, raw 22×).
-        height_step: the root height's Adam steps in the main loop, as a fraction of the
-            other DOFs' (the last pass never moves it). The feet reach their plan partly by
+        height_step: the root height's Adam steps in the main loop's schedule, as a fraction
+            of the other DOFs' (the last pass never moves it). The feet reach their plan partly by
             lowering the pelvis: the funky walk's samples stand 2–4 cm too high for their
             plans' steps, and while the kinematics read the height from the detached path
             table (so no foot could pull on it) its legs were straight at the footfalls it
@@ -89,9 +90,10 @@ class RefineParams:
             every walk: the straight plan's diversity 0.654 at 1.0, 0.662 at 0.2, 0.665 at
             0.15 (raw 0.664). The extra steps of the characters still short of their plan
             after the schedule (``extra_iterations``) move the height in full steps: a funky
-            sample's pelvis can jump 0.2–0.3 m in a frame (its takes crouch to 0.47 m, but
-            move at most 4 cm a frame), and shorter steps do not bring it back in time (funky
-            timeline, seed 2: 5 footfalls missed, worst 60 mm; in full steps 2, worst 7 mm).
+            sample's pelvis can jump up to 0.39 m in a frame (its takes crouch to 0.47 m, but
+            move at most 4.4 cm a frame), and shorter steps do not bring it back in time
+            (funky timeline, seed 2: 5 footfalls missed, worst 60 mm; in full steps 2, worst
+            7 mm).
         lr: first Adam step, in band-std units (the root offset: in units of 5 cm);
             lr_end: the last.
         soft, smooth, path: weights of the style, smoothness and root-path terms.
@@ -145,12 +147,12 @@ class RefineParams:
             5–14, raw samples at about 9).
         root_accel_y: ``None`` (default), or the root's vertical acceleration (m/s²) above
             which the hard terms penalise it, with no allowance for the sample's own: a
-            sampled pelvis can jump (the funky walk's by up to 0.37 m in a frame; its takes'
+            sampled pelvis can jump (the funky walk's by up to 0.39 m in a frame; its takes'
             move at most 4.4 cm a frame, 11.8 m/s² at most), and the feet do not ask for it
             back. At 40 (20 funky characters per plan, seed 0): refined walkers with a jump
-            over 5 cm in a frame 9–14 → 3–5 of 20, the largest 0.32–0.37 → 0.16 m, but 2–3
+            over 5 cm in a frame 9–19 → 3–5 of 20, the largest 0.32–0.37 → 0.16 m, but 2–3
             footfalls missed per plan (worst 22 mm) against none; the normal walk's pelvis
-            stays under 23 m/s² raw, so it is untouched. Not the default for that reason.
+            stays under 26 m/s² raw, so it is untouched. Not the default for that reason.
     """
 
     iterations: int = 150
@@ -676,7 +678,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
                    * fps2).clamp(min=p.root_accel)
         accel = torch.relu(acc - own).pow(2).mean(-1) if T > 2 else fl * 0.0
         if p.root_accel_y is not None and T > 2:
-            # a sampled pelvis that jumps (the funky walk's, by up to 0.37 m in a frame):
+            # a sampled pelvis that jumps (the funky walk's, by up to 0.39 m in a frame):
             # no allowance for the sample's own here
             ry = world[..., 0, 1]
             acc_y = (ry[:, 2:] - 2 * ry[:, 1:-1] + ry[:, :-2]).abs() * fps2
