@@ -17,15 +17,7 @@ import numpy as np
 from .._signal import moving_average
 from ..motion.soles import flat_foot, sole
 from .floor import tracks_floor
-from .phases import (
-    BOTH_FLAT,
-    LEFT_FLAT,
-    LEFT_TOE,
-    RIGHT_FLAT,
-    RIGHT_TOE,
-    Contacts,
-    detect_contacts,
-)
+from .phases import FOOT_LABELS, Contacts, detect_contacts
 
 SIDES = ("left", "right")
 SWING_BINS = 10
@@ -34,8 +26,6 @@ SWING_BINS = 10
 SWING_PERCENTILE = 75.0
 HEEL_FRAMES = 8
 LANDING_FRAMES = 5
-FOOT_LABELS = {"left": (LEFT_FLAT, LEFT_TOE, BOTH_FLAT), "right": (RIGHT_FLAT, RIGHT_TOE,
-                                                                    BOTH_FLAT)}
 
 
 @dataclass(frozen=True)

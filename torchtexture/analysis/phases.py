@@ -20,6 +20,9 @@ from ..motion.feet import UP, Foot, find_feet
 
 PHASE_NAMES = ("right flat", "right toe", "left flat", "left toe", "both flat", "flight")
 RIGHT_FLAT, RIGHT_TOE, LEFT_FLAT, LEFT_TOE, BOTH_FLAT, FLIGHT = range(6)
+#: the labels with each foot down (flat or on its toe)
+FOOT_LABELS = {"left": (LEFT_FLAT, LEFT_TOE, BOTH_FLAT), "right": (RIGHT_FLAT, RIGHT_TOE,
+                                                                    BOTH_FLAT)}
 
 
 @dataclass(frozen=True)

@@ -22,19 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ..analysis.phases import (
-    BOTH_FLAT,
-    LEFT_FLAT,
-    LEFT_TOE,
-    RIGHT_FLAT,
-    RIGHT_TOE,
-    label_segments,
-    mask_runs,
-)
-
-#: labels with each foot down (flat or on its toe)
-DOWN = {"left": frozenset((LEFT_FLAT, LEFT_TOE, BOTH_FLAT)),
-        "right": frozenset((RIGHT_FLAT, RIGHT_TOE, BOTH_FLAT))}
+from ..analysis.phases import FOOT_LABELS, label_segments, mask_runs
 
 
 @dataclass(frozen=True)
@@ -74,8 +62,8 @@ class PhaseModel:
                     trans[pos[lab], pos[ss[k + 1][0]]] += 1
         durations = tuple(tuple(c if c else p) for c, p in zip(complete, partial, strict=True))
         max_down = {side: max((b - a for seq in label_seqs
-                               for a, b in mask_runs(np.isin(np.asarray(seq), list(down)))),
-                              default=0) for side, down in DOWN.items()}
+                               for a, b in mask_runs(np.isin(np.asarray(seq), down))),
+                              default=0) for side, down in FOOT_LABELS.items()}
         return cls(labels, trans, durations, starts, max_down)
 
     @property
@@ -111,11 +99,11 @@ class PhaseModel:
                     trans[a, a] = 1.0  # a single phase
         trans = trans / trans.sum(1, keepdim=True)
         keeps = {side: torch.tensor([lab in down for lab in self.labels])
-                 for side, down in DOWN.items()}
+                 for side, down in FOOT_LABELS.items()}
         for b in range(n):
             cur = int(torch.multinomial(start_p, 1, generator=generator))
             t = 0
-            down = dict.fromkeys(DOWN, 0)  # frames each foot has been down until t
+            down = dict.fromkeys(FOOT_LABELS, 0)  # frames each foot has been down until t
             while t < frames:
                 d = self.durations[cur]
                 k = int(torch.randint(len(d), (1,), generator=generator))
@@ -127,7 +115,7 @@ class PhaseModel:
                 p = trans[cur]
                 if self.max_down is not None:
                     allowed = torch.ones(L, dtype=torch.bool)
-                    for side in DOWN:
+                    for side in FOOT_LABELS:
                         down[side] = down[side] + length if keeps[side][cur] else 0
                         if down[side] >= self.max_down[side]:
                             allowed &= ~keeps[side]
