@@ -667,6 +667,15 @@ def git_state() -> dict:
         return {}
 
 
+def choices(p: argparse.ArgumentParser, text: str, allowed, what: str) -> list[str]:
+    """The comma-separated names in ``text``; a name not in ``allowed`` is a usage error."""
+    names = [s for s in text.split(",") if s]
+    for s in names:
+        if s not in allowed:
+            p.error(f"unknown {what} {s!r}; choose from {', '.join(allowed)}")
+    return names
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("out", nargs="?", default="out/refine_report")
@@ -686,15 +695,9 @@ def main(argv: list[str] | None = None) -> int:
     if args._speed_child is not None:
         speed_child(args._speed_child, args.seconds, args.iterations)
         return 0
-    args.styles = [s for s in args.styles.split(",") if s]
-    args.plans = [s for s in args.plans.split(",") if s]
+    args.styles = choices(p, args.styles, STYLES, "style")
+    args.plans = choices(p, args.plans, PLANS, "plan")
     args.speed_sizes = [int(s) for s in args.speed_sizes.split(",") if s]
-    for s in args.styles:
-        if s not in STYLES:
-            p.error(f"unknown style {s!r}; choose from {', '.join(STYLES)}")
-    for s in args.plans:
-        if s not in PLANS:
-            p.error(f"unknown plan {s!r}; choose from {', '.join(PLANS)}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     params = refine_params(args.iterations)

@@ -33,6 +33,7 @@ from refine_report import (  # noqa: E402  (not a package)
     PLANS,
     STYLES,
     check_rows,
+    choices,
     refine_params,
     summarise,
     synthesize,
@@ -90,14 +91,8 @@ def main(argv: list[str] | None = None) -> int:
         seeds = [int(s) for s in args.seeds.split(",") if s]
     except ValueError:
         p.error(f"--seeds: comma-separated integers, got {args.seeds!r}")
-    styles = [s for s in args.styles.split(",") if s]
-    plans = [s for s in args.plans.split(",") if s]
-    for s in styles:
-        if s not in STYLES:
-            p.error(f"unknown style {s!r}; choose from {', '.join(STYLES)}")
-    for s in plans:
-        if s not in PLANS:
-            p.error(f"unknown plan {s!r}; choose from {', '.join(PLANS)}")
+    styles = choices(p, args.styles, STYLES, "style")
+    plans = choices(p, args.plans, PLANS, "plan")
     if not seeds or args.n < 1:
         p.error("give at least one seed and --n ≥ 1")
     out = Path(args.out)
