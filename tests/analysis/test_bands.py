@@ -1,11 +1,17 @@
-"""Frequency bands: additive to 1e-9, undistorted ends, band order, limits."""
+"""Frequency bands: additive to 1e-9, undistorted ends, band order, limits, band limiting."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from torchtexture.analysis.bands import band_energy, decompose, max_bands
+from torchtexture.analysis.bands import (
+    band_energy,
+    band_limited,
+    decompose,
+    max_bands,
+    min_frames,
+)
 from torchtexture.motion.features import FeatureSpec
 
 
@@ -67,3 +73,37 @@ def test_band_limits():
         decompose(np.zeros(20), 6)
     assert max_bands(358) == 6
     assert decompose(np.zeros((50, 0)), 3).shape == (3, 50, 0)  # no DOFs: no bands to fill
+
+    for K in range(2, 7):  # the fewest frames, as the message says
+        assert max_bands(min_frames(K)) == K and max_bands(min_frames(K) - 1) == K - 1
+    with pytest.raises(ValueError, match=f"at least {min_frames(4)} frames"):
+        decompose(np.zeros(min_frames(4) - 1), 4)
+
+
+def test_band_limited_leaves_real_bands_and_takes_white_jitter_out(table):
+    """A real take's bands are left as they are (nothing of theirs lies two bands up); white
+    noise in the lowest band loses what lies above band 1; the top two bands are untouched."""
+    _, x = table
+    K = 4
+    b = decompose(x, K)
+    lim = band_limited(b)
+    assert lim.shape == b.shape
+    assert np.array_equal(lim[K - 2:], b[K - 2:])
+    for k in range(K - 2):
+        live = band_energy(b[k][None])[0] > 1e-9
+        moved = ((lim[k] - b[k]) ** 2).mean(0)[live] / band_energy(b[k][None])[0][live]
+        assert moved.max() < 1e-3, (k, moved.max())
+    noise = np.random.default_rng(0).normal(size=(2, K, 300, 3))
+    kept = band_energy(band_limited(noise)[0, 0][None])[0] / band_energy(noise[0, 0][None])[0]
+    assert np.all((kept > 0.1) & (kept < 0.4)), kept  # about a quarter: bands 0 and 1 of white
+    # each character (leading index) alone gives what it gives among others, to the bit
+    assert np.array_equal(band_limited(noise[1:]), band_limited(noise)[1:])
+
+
+@pytest.mark.parametrize("T", [1, 5, 40])
+def test_band_limited_takes_any_length(T):
+    """Shorter than four bands need: extended by reflection as decompose extends its ends."""
+    x = np.random.default_rng(T).normal(size=(4, T, 2))
+    assert band_limited(x).shape == (4, T, 2) and np.all(np.isfinite(band_limited(x)))
+    with pytest.raises(ValueError, match="reach"):
+        band_limited(x, reach=0)

@@ -455,9 +455,10 @@ def test_refined_feet_come_in_to_land_as_the_styles_do(model, refined):
 
 
 def test_root_accel_y_holds_a_jumping_pelvis(walk_131_01):
-    """The funky walk's raw pelvis jumps (a crouch entered in a frame); ``root_accel_y``
-    bounds the refined pelvis' vertical acceleration, which the feet alone leave as sampled."""
-    model = StyleModel().fit(walk_131_01)
+    """The funky walk's pelvis, drawn as the paper draws (``band_reach=None``), jumps (a crouch
+    entered in a frame); ``root_accel_y`` bounds the refined pelvis' vertical acceleration,
+    which the feet alone leave as sampled."""
+    model = StyleModel(band_reach=None).fit(walk_131_01)
 
     def worst(params: RefineParams) -> tuple[float, float]:
         syn = model.synthesize(3, seconds=4, seed=0, refine=True, refine_params=params)

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from torchtexture import StyleModel
+from torchtexture import StyleModel, StyleModelError
 from torchtexture.analysis.phases import label_segments, mask_runs, phase_progress
 from torchtexture.motion.features import ROOT_DERIVED
 from torchtexture.style.sampler import kernel_conditionals
@@ -143,3 +143,26 @@ def test_progress_of_runs_cut_by_the_take():
     assert np.allclose(p[:2], [0.625, 0.875])  # counted back from its end
     assert np.allclose(p[2:6], [0.125, 0.375, 0.625, 0.875])
     assert np.allclose(p[6:], [0.125, 0.375])  # counted forward from its start
+
+
+def test_band_reach_takes_the_draws_jitter_out_of_the_low_bands(walk_131_01):
+    """The same draws with and without ``band_reach``: the lowest bands lose the jitter the
+    draws put above them (the funky walk's top band and its pelvis steps), the highest two
+    are the draws as drawn, and the sample stays close to the unfiltered one."""
+    from torchtexture.analysis.bands import band_energy, decompose
+
+    drawn = StyleModel(band_reach=None).fit(walk_131_01)
+    limited = StyleModel().fit(walk_131_01)
+    assert limited.band_reach == 1
+    a, _ = drawn.sample_tables(4, seconds=4, seed=1)
+    b, _ = limited.sample_tables(4, seconds=4, seed=1)
+    K = a.shape[1]
+    assert torch.equal(a[:, K - 2:], b[:, K - 2:])
+    top_a = np.mean([band_energy(decompose(t, K))[K - 1].sum() for t in a.sum(1).numpy()])
+    top_b = np.mean([band_energy(decompose(t, K))[K - 1].sum() for t in b.sum(1).numpy()])
+    assert top_b < 0.5 * top_a, (top_b, top_a)
+    step = [float(np.abs(np.diff(t[:, :, 0].sum(0))).max()) for t in (a[0], b[0])]  # root y
+    assert step[1] < step[0], step
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(StyleModelError, match="band_reach"):
+            StyleModel(band_reach=bad).fit(walk_131_01)

@@ -20,6 +20,11 @@ def max_bands(num_frames: int, wavelet: str = DEFAULT_WAVELET) -> int:
     return pywt.dwt_max_level(num_frames, pywt.Wavelet(wavelet).dec_len) + 1
 
 
+def min_frames(bands: int, wavelet: str = DEFAULT_WAVELET) -> int:
+    """Fewest frames a signal needs for ``bands`` bands (the inverse of :func:`max_bands`)."""
+    return (pywt.Wavelet(wavelet).dec_len - 1) * 2 ** (bands - 1) if bands > 1 else 1
+
+
 def decompose(x: np.ndarray, bands: int, wavelet: str = DEFAULT_WAVELET) -> np.ndarray:
     """Additive band decomposition.
 
@@ -43,9 +48,8 @@ def decompose(x: np.ndarray, bands: int, wavelet: str = DEFAULT_WAVELET) -> np.n
         return out[:, :, 0] if squeeze else out
     if bands > max_bands(T, wavelet):
         raise ValueError(
-            f"{bands} bands need at least {pywt.Wavelet(wavelet).dec_len * 2 ** (bands - 2)} "
-            f"frames with wavelet {wavelet!r}; this signal has {T}: use at most "
-            f"{max_bands(T, wavelet)} bands"
+            f"{bands} bands need at least {min_frames(bands, wavelet)} frames with wavelet "
+            f"{wavelet!r}; this signal has {T}: use at most {max_bands(T, wavelet)} bands"
         )
     if x.shape[1] == 0:
         return np.zeros((bands, T, 0))
@@ -58,9 +62,9 @@ def decompose(x: np.ndarray, bands: int, wavelet: str = DEFAULT_WAVELET) -> np.n
     # or a take that starts mid-swing gives no spurious detail there (even reflection would
     # put a kink at each end).
     xp = np.pad(x, [(margin, margin + extra), (0, 0)], mode="reflect", reflect_type="odd")
-    parts = [pywt.mra(xp[:, d], wavelet, level=level, transform="swt") for d in range(x.shape[1])]
-    # parts[d] = [approx, detail_level, ..., detail_1]: already lowest frequency first.
-    stacked = np.stack([np.stack(p, axis=0) for p in parts], axis=-1)  # (K, Tp, D)
+    # one transform along time for all columns: [approx, detail_level, ..., detail_1], already
+    # lowest frequency first (the same values as column by column, several times faster)
+    stacked = np.stack(pywt.mra(xp, wavelet, level=level, transform="swt", axis=0))  # (K, Tp, D)
     out = np.ascontiguousarray(stacked[:, margin: margin + T])
     return out[:, :, 0] if squeeze else out
 
@@ -69,3 +73,42 @@ def band_energy(b: np.ndarray) -> np.ndarray:
     """Mean squared value of each band with its mean removed, ``(K, T, D) -> (K, D)``."""
     b = np.asarray(b)
     return ((b - b.mean(axis=1, keepdims=True)) ** 2).mean(axis=1)
+
+
+def band_limited(b: np.ndarray, reach: int = 1, wavelet: str = DEFAULT_WAVELET) -> np.ndarray:
+    """Each band with the frequencies of the bands more than ``reach`` above it removed.
+
+    Band ``k`` of any signal is the output of a band-pass wavelet filter, so re-splitting it
+    finds almost nothing in bands ``k + 2`` and up (the filter's stop band: for the CMU takes
+    at 30 fps, 4 bands, under 10⁻⁴ of its energy). A band assembled from kernel draws does
+    have energy there: a draw moves to another data frame, or adds its kernel noise, from one
+    frame to the next, a white jitter of about one kernel width. In the lowest band that jitter
+    is tens of times the real takes' top band (the paper's "glitches"), and where a draw moves
+    to frames of another take it is a step. This removes it and leaves a real band as it is.
+    (``reach = 0``, each band re-split to its own range, would take half the energy of a real
+    band 1 or 2 away: neighbouring wavelet bands overlap.)
+
+    Args:
+        b: ``(..., K, T, D)`` bands, lowest first.
+        reach: bands above its own a band keeps (≥ 1); bands ``K - 1 - reach`` and up are
+            returned as they are.
+        wavelet: the wavelet the bands were split with.
+
+    Returns:
+        ``(..., K, T, D)``, a new array.
+    """
+    if not isinstance(reach, int) or reach < 1:
+        raise ValueError(f"reach must be a whole number ≥ 1, got {reach!r}")
+    b = np.asarray(b, dtype=np.float64)
+    out = b.copy()
+    *lead, K, T, D = b.shape
+    # a take too short for K bands is extended by odd reflection, as decompose extends its ends
+    short = max(0, min_frames(K, wavelet) - T)
+    for k in range(K - 1 - reach):
+        x = np.moveaxis(b[..., k, :, :], -2, 0).reshape(T, -1)  # (T, ·): every column at once
+        if short:
+            x = np.pad(x, [(short // 2, short - short // 2), (0, 0)], mode="reflect",
+                       reflect_type="odd")
+        kept = decompose(x, K, wavelet)[: k + 1 + reach].sum(0)[short // 2: short // 2 + T]
+        out[..., k, :, :] = np.moveaxis(kept.reshape(T, *lead, D), 0, -2)
+    return out

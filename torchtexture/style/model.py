@@ -67,6 +67,11 @@ class StyleModel:
             so the walks sampled stand on ``y = 0`` as the actor stood on the floor, and
             refinement pins the feet to it without stretching the legs; a number: that height
             (metres, BVH ``y``) for every take; ``0.0`` takes them as recorded.
+        band_reach: each sampled band keeps the frequencies of at most this many bands above
+            its own (:func:`~torchtexture.analysis.bands.band_limited`): a real take's band
+            has nothing higher, while the draws put a white jitter there — most of the funky
+            walk's top band and its pelvis jumps. ``None`` keeps the draws as drawn (the
+            paper).
     """
 
     def __init__(self, bands: int = 4, order: int = 4, sigma_scale: float = 0.1,
@@ -74,7 +79,8 @@ class StyleModel:
                  wavelet: str = DEFAULT_WAVELET, feet: dict | None = None,
                  drop_reference_frame: bool = True,
                  progress_bandwidth: float | None = 0.05, kernel: str = "diagonal",
-                 shrinkage: float = 1e-3, floor: float | str = "auto") -> None:
+                 shrinkage: float = 1e-3, floor: float | str = "auto",
+                 band_reach: int | None = 1) -> None:
         self.bands = bands
         self.order = order
         self.sigma_scale = sigma_scale
@@ -88,6 +94,7 @@ class StyleModel:
         self.kernel = kernel
         self.shrinkage = shrinkage
         self.floor = floor
+        self.band_reach = band_reach
 
     # ------------------------------------------------------------------ params
     def get_params(self) -> dict:
@@ -96,7 +103,7 @@ class StyleModel:
                 "wavelet": self.wavelet, "feet": self.feet,
                 "drop_reference_frame": self.drop_reference_frame,
                 "progress_bandwidth": self.progress_bandwidth, "kernel": self.kernel,
-                "shrinkage": self.shrinkage, "floor": self.floor}
+                "shrinkage": self.shrinkage, "floor": self.floor, "band_reach": self.band_reach}
 
     def _check_params(self) -> None:
         if not isinstance(self.bands, int) or self.bands < 1:
@@ -121,6 +128,9 @@ class StyleModel:
         if not 0 < self.shrinkage <= 1:
             raise StyleModelError(f"shrinkage must be in (0, 1], got {self.shrinkage}")
         _check_floor(self.floor)
+        r = self.band_reach
+        if r is not None and (isinstance(r, bool) or not isinstance(r, int) or r < 1):
+            raise StyleModelError(f"band_reach must be a whole number ≥ 1 or None, got {r!r}")
 
     @property
     def is_fitted(self) -> bool:
@@ -203,6 +213,9 @@ class StyleModel:
     def _on_floor(self, m: Motion) -> tuple[Motion, float]:
         """``m`` put on its floor, and the floor's height (m, BVH ``y``) before."""
         _check_floor(self.floor)
+        r = self.band_reach
+        if r is not None and (isinstance(r, bool) or not isinstance(r, int) or r < 1):
+            raise StyleModelError(f"band_reach must be a whole number ≥ 1 or None, got {r!r}")
         try:
             floor = standing_floor(m, self.feet) if self.floor == "auto" else float(self.floor)
             return on_floor(m, floor), floor

@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from .._signal import moving_average
+from ..analysis.bands import band_limited
 from ..analysis.gait import GaitStats, foot_yaw, gait_statistics
 from ..analysis.phases import phase_progress
 from ..motion.features import ROOT_DERIVED, RootStart
@@ -335,6 +336,9 @@ def synthesize(model, n: int, frames: int | None, seed: int | torch.Generator = 
         prog = torch.cat([q for _, q in tl])
     raw_bands = sample_bands(model.tables_, phases, gens, progress=progress,
                              timeline_progress=prog)
+    if model.band_reach is not None:
+        raw_bands = torch.as_tensor(band_limited(raw_bands.numpy(), model.band_reach,
+                                                 model.wavelet), dtype=raw_bands.dtype)
     starts = torch.zeros(n, 3, dtype=torch.float64)
     if plans is not None:
         raw_bands = follow_paths(model, raw_bands, plans)

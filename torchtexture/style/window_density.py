@@ -286,7 +286,9 @@ class _WindowKernelSums(torch.autograd.Function):
                 w.sub_(top.unsqueeze(-1)).clamp_(min=-80.0).exp_()
                 total = w.sum(-1)
                 value = top + torch.log(total) - 0.5 * (qc * qc).sum(-1)  # (G, n)
-                out.index_add_(0, torch.div(rc, T, rounding_mode="floor"), value[:, :n].sum(0))
+                # summed over all (padded) rows: a sum over G of one column alone is a
+                # contiguous reduction whose rounding differs from a column among many
+                out.index_add_(0, torch.div(rc, T, rounding_mode="floor"), value.sum(0)[:n])
                 if want:
                     gq = (torch.bmm(w, data) / total.unsqueeze(-1) - qc)[:, :n]
                     gq = gq.reshape(K, S, n, F)
