@@ -466,8 +466,9 @@ def test_root_accel_y_holds_a_jumping_pelvis(walk_131_01):
                for m in (*syn.raw, *syn.motions)]
         return max(acc[:3]), max(acc[3:])
 
-    _, free = worst(RefineParams().capped(80))
-    _, held = worst(RefineParams(root_accel_y=40.0).capped(80))
+    assert RefineParams().root_accel_y == 40.0  # the default
+    _, free = worst(RefineParams(root_accel_y=None).capped(80))
+    _, held = worst(RefineParams().capped(80))
     assert held < 48 and held < 0.6 * free, (held, free)
     with pytest.raises(ValueError, match="root_accel_y"):
         model.synthesize(1, seconds=1, refine=True, refine_params=RefineParams(root_accel_y=-1))

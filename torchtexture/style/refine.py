@@ -145,14 +145,13 @@ class RefineParams:
             penalise it — or the sampled path's own acceleration at that frame where higher —
             so feet are not reached by jerking the pelvis (real normal walks at 30 fps peak at
             5–14, raw samples at about 9).
-        root_accel_y: ``None`` (default), or the root's vertical acceleration (m/s²) above
-            which the hard terms penalise it, with no allowance for the sample's own: a
-            sampled pelvis can jump (the funky walk's by up to 0.39 m in a frame; its takes'
-            move at most 4.4 cm a frame, 11.8 m/s² at most), and the feet do not ask for it
-            back. At 40 (20 funky characters per plan, seed 0): refined walkers with a jump
-            over 5 cm in a frame 9–19 → 3–5 of 20, the largest 0.32–0.37 → 0.16 m, but 2–3
-            footfalls missed per plan (worst 22 mm) against none; the normal walk's pelvis
-            stays under 26 m/s² raw, so it is untouched. Not the default for that reason.
+        root_accel_y: the root's vertical acceleration (m/s²) above which the hard terms
+            penalise it, with no allowance for the sample's own (``None``: not penalised). The
+            feet alone do not hold the pelvis height: to reach its footfalls a funky walker's
+            refined pelvis moved by up to 0.10 m in a frame (8–13 of 20 walkers per plan over
+            5 cm, up to 157 m/s²; its takes move at most 4.4 cm a frame, 11.8 m/s²). The
+            normal walk's takes peak at 20.5 m/s², its refined walkers at 15–19, so 40 leaves
+            them untouched.
     """
 
     iterations: int = 150
@@ -181,7 +180,7 @@ class RefineParams:
     miss: float = 0.005
     window: int = 4
     root_accel: float = 8.0
-    root_accel_y: float | None = None
+    root_accel_y: float | None = 40.0
     betas: tuple[float, float] = (0.9, 0.999)
     eps: float = 1e-8
     offset_levels: tuple[int, ...] = (1, 4, 16, 64)
