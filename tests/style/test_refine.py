@@ -455,20 +455,23 @@ def test_refined_feet_come_in_to_land_as_the_styles_do(model, refined):
 
 
 def test_root_accel_y_holds_a_jumping_pelvis(walk_131_01):
-    """The funky walk's pelvis, drawn as the paper draws (``band_reach=None``), jumps (a crouch
-    entered in a frame); ``root_accel_y`` bounds the refined pelvis' vertical acceleration,
-    which the feet alone leave as sampled."""
-    model = StyleModel(band_reach=None).fit(walk_131_01)
+    """The feet alone let a funky walker's pelvis jump up or down to reach them; by default
+    (``root_accel_y`` 40 m/s²) its vertical acceleration stays under 40 m/s², or under the
+    raw sample's own where that is higher."""
+    model = StyleModel().fit(walk_131_01)
+    assert RefineParams().root_accel_y == 40.0
 
-    def worst(params: RefineParams) -> tuple[float, float]:
-        syn = model.synthesize(3, seconds=4, seed=0, refine=True, refine_params=params)
-        acc = [np.abs(np.diff(m.root_positions()[:, 1], 2)).max() * m.fps ** 2
-               for m in (*syn.raw, *syn.motions)]
-        return max(acc[:3]), max(acc[3:])
+    def excess(params: RefineParams) -> float:
+        syn = model.synthesize(3, seconds=4, seed=1, refine=True, refine_params=params)
 
-    assert RefineParams().root_accel_y == 40.0  # the default
-    _, free = worst(RefineParams(root_accel_y=None).capped(80))
-    _, held = worst(RefineParams().capped(80))
-    assert held < 48 and held < 0.6 * free, (held, free)
+        def acc(m):
+            return np.abs(np.diff(m.root_positions()[:, 1], 2)) * m.fps ** 2
+
+        return max(float(np.max(acc(r) - np.maximum(40.0, acc(w))))
+                   for w, r in zip(syn.raw, syn.motions, strict=True))
+
+    free = excess(RefineParams(root_accel_y=None).capped(80))
+    held = excess(RefineParams().capped(80))
+    assert free > 10 and held < 2, (held, free)
     with pytest.raises(ValueError, match="root_accel_y"):
         model.synthesize(1, seconds=1, refine=True, refine_params=RefineParams(root_accel_y=-1))

@@ -146,12 +146,11 @@ class RefineParams:
             so feet are not reached by jerking the pelvis (real normal walks at 30 fps peak at
             5–14, raw samples at about 9).
         root_accel_y: the root's vertical acceleration (m/s²) above which the hard terms
-            penalise it, with no allowance for the sample's own (``None``: not penalised). The
-            feet alone do not hold the pelvis height: to reach its footfalls a funky walker's
-            refined pelvis moved by up to 0.10 m in a frame (8–13 of 20 walkers per plan over
-            5 cm, up to 157 m/s²; its takes move at most 4.4 cm a frame, 11.8 m/s²). The
-            normal walk's takes peak at 20.5 m/s², its refined walkers at 15–19, so 40 leaves
-            them untouched.
+            penalise it — or the sample's own at that frame where higher (``None``: not
+            penalised). The feet alone do not hold the pelvis height: to reach its footfalls a
+            funky walker's refined pelvis moved by up to 0.10 m in a frame (8–13 of 20 walkers
+            per plan over 5 cm, up to 157 m/s²; its takes at most 4.4 cm a frame, 11.8 m/s²).
+            The normal walk's takes peak at 20.5 m/s², its refined walkers at 15–19.
     """
 
     iterations: int = 150
@@ -593,6 +592,11 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         interp.append((t_ // s_, ((t_ % s_).to(dtype) / s_).view(1, T, 1)))
     OFF_UNIT = 0.05  # m and rad
     fps2 = float(prob.fps) ** 2
+    own_y = None  # (B, T - 2) the vertical acceleration the root may have: the sample's own
+    if p.root_accel_y is not None and T > 2:
+        hy = raw_table[..., prob.spec.column(ROOT_DERIVED[0])]
+        own_y = ((hy[:, 2:] - 2 * hy[:, 1:-1] + hy[:, :-2]).abs() * fps2).clamp(
+            min=p.root_accel_y)
     start_pose = None if starts is None else starts.to(dtype)
     floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
     point_joints, point_local = prob.geom.points()
@@ -676,12 +680,12 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
             own = ((path_xz[:, 2:] - 2 * path_xz[:, 1:-1] + path_xz[:, :-2]).norm(dim=-1)
                    * fps2).clamp(min=p.root_accel)
         accel = torch.relu(acc - own).pow(2).mean(-1) if T > 2 else fl * 0.0
-        if p.root_accel_y is not None and T > 2:
-            # a sampled pelvis that jumps (the funky walk's, by up to 0.39 m in a frame):
-            # no allowance for the sample's own here
+        if own_y is not None:
+            # nor jump up or down to reach one: the vertical acceleration stays under
+            # root_accel_y, or under the sample's own where that is higher
             ry = world[..., 0, 1]
             acc_y = (ry[:, 2:] - 2 * ry[:, 1:-1] + ry[:, :-2]).abs() * fps2
-            accel = accel + torch.relu(acc_y - p.root_accel_y).pow(2).mean(-1)
+            accel = accel + torch.relu(acc_y - rows(own_y, sel)).pow(2).mean(-1)
         path_err = ((root_xz - rows(tg.path, sel)[..., :2]).pow(2).sum(-1).mean(-1) / 0.1**2
                     * rows(tg.has_path, sel).to(dtype))
         with torch.no_grad():
