@@ -213,9 +213,6 @@ class StyleModel:
     def _on_floor(self, m: Motion) -> tuple[Motion, float]:
         """``m`` put on its floor, and the floor's height (m, BVH ``y``) before."""
         _check_floor(self.floor)
-        r = self.band_reach
-        if r is not None and (isinstance(r, bool) or not isinstance(r, int) or r < 1):
-            raise StyleModelError(f"band_reach must be a whole number ≥ 1 or None, got {r!r}")
         try:
             floor = standing_floor(m, self.feet) if self.floor == "auto" else float(self.floor)
             return on_floor(m, floor), floor
