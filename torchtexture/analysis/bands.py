@@ -102,13 +102,17 @@ def band_limited(b: np.ndarray, reach: int = 1, wavelet: str = DEFAULT_WAVELET) 
     b = np.asarray(b, dtype=np.float64)
     out = b.copy()
     *lead, K, T, D = b.shape
-    # a take too short for K bands is extended by odd reflection, as decompose extends its ends
-    short = max(0, min_frames(K, wavelet) - T)
     for k in range(K - 1 - reach):
+        # what is kept is the lowest band of a split into K - k - reach bands: the finest
+        # levels of the wavelet transform do not depend on how many coarser ones follow
+        levels = K - k - reach
         x = np.moveaxis(b[..., k, :, :], -2, 0).reshape(T, -1)  # (T, ·): every column at once
+        # a take too short for that split is extended by odd reflection, as decompose
+        # extends its ends
+        short = max(0, min_frames(levels, wavelet) - T)
         if short:
             x = np.pad(x, [(short // 2, short - short // 2), (0, 0)], mode="reflect",
                        reflect_type="odd")
-        kept = decompose(x, K, wavelet)[: k + 1 + reach].sum(0)[short // 2: short // 2 + T]
+        kept = decompose(x, levels, wavelet)[0][short // 2: short // 2 + T]
         out[..., k, :, :] = np.moveaxis(kept.reshape(T, *lead, D), 0, -2)
     return out
