@@ -7,7 +7,9 @@ Measures, in one run on this machine's CPU threads:
   * one character × 10 s at 30 fps with the batched sampler;
   * a crowd of 100 characters × 10 s;
   * the straightforward loop — one character, one DOF, one band at a time, the same kernel
-    tables and the same exact draws — and the batched sampler's speed-up over it.
+    tables and the same exact draws — and the batched sampler's speed-up over it. The batched
+    times are ``StyleModel.sample_tables``'s, so they include the band-limiting of the draws
+    (``band_reach``); the loop's are the draws alone.
 Targets (issue): one 10-s walk under 1 s; 100 × 10 s under 10 s; memory under 2 GB.
 
 ``--export N …``: ``torchtexture.crowd.export`` of N walkers × ``--seconds`` (takes fitted on

@@ -23,7 +23,7 @@ from torchtexture.physics import check
 from torchtexture.style.kde import kde_log_density
 
 VARIANTS = {
-    "paper: diagonal kernels, phase label": dict(progress_bandwidth=None),
+    "paper: diagonal kernels, phase label": dict(progress_bandwidth=None, band_reach=None),
     "default: diagonal kernels, phase label + progress": dict(),
     "full kernels (shrinkage 0.01), phase label + progress": dict(kernel="full", shrinkage=0.01),
 }

@@ -80,10 +80,15 @@ def test_band_limits():
         decompose(np.zeros(min_frames(4) - 1), 4)
 
 
-def test_band_limited_leaves_real_bands_and_takes_white_jitter_out(table):
-    """A real take's bands are left as they are (nothing of theirs lies two bands up); white
-    noise in the lowest band loses what lies above band 1; the top two bands are untouched."""
-    _, x = table
+@pytest.mark.parametrize("take", ["35_01", "131_01"])
+def test_band_limited_leaves_real_bands_and_takes_white_jitter_out(take, cmu_path):
+    """A real take's bands at the models' 30 fps are left as they are (nothing of theirs lies
+    two bands up); white noise in the lowest band loses what lies above band 1; the top two
+    bands are untouched; each band kept is the lowest of a shallower split."""
+    from torchtexture import read_bvh
+
+    m = read_bvh(cmu_path(take)).drop_first_frame().resample(30.0)
+    x = FeatureSpec.from_motions([m]).encode(m)[0]
     K = 4
     b = decompose(x, K)
     lim = band_limited(b)
@@ -94,16 +99,29 @@ def test_band_limited_leaves_real_bands_and_takes_white_jitter_out(table):
         moved = ((lim[k] - b[k]) ** 2).mean(0)[live] / band_energy(b[k][None])[0][live]
         assert moved.max() < 1e-3, (k, moved.max())
     noise = np.random.default_rng(0).normal(size=(2, K, 300, 3))
-    kept = band_energy(band_limited(noise)[0, 0][None])[0] / band_energy(noise[0, 0][None])[0]
+    out = band_limited(noise)
+    kept = band_energy(out[0, 0][None])[0] / band_energy(noise[0, 0][None])[0]
     assert np.all((kept > 0.1) & (kept < 0.4)), kept  # about a quarter: bands 0 and 1 of white
+    for i in range(2):
+        for k in range(K - 2):
+            assert np.allclose(out[i, k], decompose(noise[i, k], K - k - 1)[0], atol=1e-12)
+            assert np.allclose(out[i, k], decompose(noise[i, k], K)[: k + 2].sum(0), atol=1e-9)
     # each character (leading index) alone gives what it gives among others, to the bit
     assert np.array_equal(band_limited(noise[1:]), band_limited(noise)[1:])
 
 
-@pytest.mark.parametrize("T", [1, 5, 40])
+@pytest.mark.parametrize("T", [1, 5, 20, 40])
 def test_band_limited_takes_any_length(T):
-    """Shorter than four bands need: extended by reflection as decompose extends its ends."""
+    """Shorter than the split needs (T < 56 for band 0, < 28 for band 1): extended by
+    reflection as decompose extends its ends, so a straight line comes back as it was."""
     x = np.random.default_rng(T).normal(size=(4, T, 2))
     assert band_limited(x).shape == (4, T, 2) and np.all(np.isfinite(band_limited(x)))
+    ramp = np.zeros((4, T, 2))
+    ramp[0] = np.linspace(0.0, 1.0, T)[:, None] * [1.0, -2.0]
+    ramp[1] = 0.5 * ramp[0]
+    assert np.allclose(band_limited(ramp), ramp, atol=1e-9)
     with pytest.raises(ValueError, match="reach"):
         band_limited(x, reach=0)
+    with pytest.raises(ValueError, match="reach"):
+        band_limited(x, reach=True)
+    assert np.array_equal(band_limited(x, reach=np.int64(1)), band_limited(x))

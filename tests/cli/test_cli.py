@@ -13,11 +13,12 @@ def test_fit_then_sample_writes_one_bvh_per_character(cmu_path, tmp_path, capsys
     assert main(["fit", str(cmu_path("35_01")), "--bands", "3", "-o", str(model)]) == 0
     assert model.is_file() and "StyleModel(" in capsys.readouterr().out
     flat = tmp_path / "as_recorded.pt"
-    assert main(["fit", str(cmu_path("35_01")), "--bands", "3", "--floor", "0", "-o",
-                 str(flat)]) == 0
+    assert main(["fit", str(cmu_path("35_01")), "--bands", "3", "--floor", "0", "--band-reach",
+                 "none", "-o", str(flat)]) == 0
     from torchtexture import StyleModel
 
     assert StyleModel.load(model).floor == "auto" and StyleModel.load(flat).floor == 0.0
+    assert StyleModel.load(model).band_reach == 1 and StyleModel.load(flat).band_reach is None
     out = tmp_path / "walkers"
     assert main(["sample", str(model), "-n", "2", "--seconds", "2", "--seed", "3",
                  "-o", str(out)]) == 0
@@ -35,6 +36,8 @@ def test_fit_then_sample_writes_one_bvh_per_character(cmu_path, tmp_path, capsys
     (["fit", "{take}", "-o", "{tmp}"], "is a folder"),
     (["fit", "{take}", "--floor", "low", "-o", "x.pt"], "--floor must be 'auto' or a height"),
     (["fit", "{take}", "--floor", "nan", "-o", "x.pt"], "floor must be 'auto' or a height"),
+    (["fit", "{take}", "--band-reach", "two", "-o", "x.pt"], "--band-reach must be a whole"),
+    (["fit", "{take}", "--band-reach", "0", "-o", "x.pt"], "band_reach must be a whole"),
 ])
 def test_errors_are_one_line(argv, expected, cmu_path, tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)

@@ -473,5 +473,13 @@ def test_root_accel_y_holds_a_jumping_pelvis(walk_131_01):
     free = excess(RefineParams(root_accel_y=None).capped(80))
     held = excess(RefineParams().capped(80))
     assert free > 10 and held < 2, (held, free)
+    # a bound below the sample's own peaks keeps them (the allowance), and adds none
+    syn = model.synthesize(3, seconds=4, seed=1, refine=True,
+                           refine_params=RefineParams(root_accel_y=5.0).capped(80))
+    for w, r in zip(syn.raw, syn.motions, strict=True):
+        a_w = np.abs(np.diff(w.root_positions()[:, 1], 2)) * w.fps ** 2
+        a_r = np.abs(np.diff(r.root_positions()[:, 1], 2)) * r.fps ** 2
+        assert a_w.max() > 10 and a_r.max() > 0.6 * a_w.max(), (a_r.max(), a_w.max())
+        assert np.all(a_r < np.maximum(5.0, a_w) + 2.0)
     with pytest.raises(ValueError, match="root_accel_y"):
         model.synthesize(1, seconds=1, refine=True, refine_params=RefineParams(root_accel_y=-1))

@@ -75,7 +75,7 @@ def test_full_kernel_variant_samples_deterministically(walk_35_01):
 
 
 def test_paper_variant_without_progress(walk_35_01):
-    m = StyleModel(bands=3, progress_bandwidth=None).fit(walk_35_01)
+    m = StyleModel(bands=3, progress_bandwidth=None, band_reach=None).fit(walk_35_01)
     assert m.levels_[0].parents.shape[1] == 8 - 1 - m.order
     bands, _ = m.sample_tables(2, frames=40, seed=0)
     assert torch.isfinite(bands).all()
@@ -161,8 +161,9 @@ def test_band_reach_takes_the_draws_jitter_out_of_the_low_bands(walk_131_01):
     top_a = np.mean([band_energy(decompose(t, K))[K - 1].sum() for t in a.sum(1).numpy()])
     top_b = np.mean([band_energy(decompose(t, K))[K - 1].sum() for t in b.sum(1).numpy()])
     assert top_b < 0.5 * top_a, (top_b, top_a)
-    step = [float(np.abs(np.diff(t[:, :, 0].sum(0))).max()) for t in (a[0], b[0])]  # root y
-    assert step[1] < step[0], step
+    # root y: the largest change in a frame over the four characters
+    step = [max(float(np.abs(np.diff(t[:, :, 0].sum(0))).max()) for t in x) for x in (a, b)]
+    assert step[1] < 0.5 * step[0], step
     for bad in (0, -1, 1.5, True):
         with pytest.raises(StyleModelError, match="band_reach"):
             StyleModel(band_reach=bad).fit(walk_131_01)

@@ -239,3 +239,32 @@ def test_files_from_before_the_floor_load_as_recorded(model, tmp_path):
     with pytest.warns(UserWarning, match="fit it again"):
         loaded = StyleModel.load(old)
     assert loaded.floor == 0.0 and loaded.floors_ == [0.0]
+
+
+def test_files_from_before_band_reach_draw_as_they_did(model, tmp_path):
+    """A style file saved before ``band_reach`` existed loads with ``band_reach=None`` and
+    draws exactly what the same model without the filter draws; a new file keeps it."""
+    from torchtexture.style import model as model_mod
+
+    path = model.save(tmp_path / "style.pt")
+    assert StyleModel.load(path).band_reach == 1
+    state = model_mod._unwrap(path, torch.load(path, weights_only=True))
+    del state["params"]["band_reach"]
+    state["version"] = 3
+    old = tmp_path / "old.pt"
+    torch.save(model_mod._wrap(state), old)
+    loaded = StyleModel.load(old)
+    assert loaded.band_reach is None
+    model.band_reach = None
+    try:
+        a, _ = model.sample_tables(1, frames=40, seed=3)
+    finally:
+        model.band_reach = 1
+    b, _ = loaded.sample_tables(1, frames=40, seed=3)
+    assert torch.equal(a, b)
+    model.band_reach = 0
+    try:
+        with pytest.raises(StyleModelError, match="band_reach"):
+            model.sample_tables(1, frames=40)
+    finally:
+        model.band_reach = 1

@@ -9,6 +9,8 @@ mixed with each other, and value and slope continue through the ends so they are
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 import pywt
 
@@ -95,10 +97,11 @@ def band_limited(b: np.ndarray, reach: int = 1, wavelet: str = DEFAULT_WAVELET) 
         wavelet: the wavelet the bands were split with.
 
     Returns:
-        ``(..., K, T, D)``, a new array.
+        ``(..., K, T, D)``, a new float64 array.
     """
-    if not isinstance(reach, int) or reach < 1:
+    if isinstance(reach, bool) or not isinstance(reach, numbers.Integral) or reach < 1:
         raise ValueError(f"reach must be a whole number ≥ 1, got {reach!r}")
+    reach = int(reach)
     b = np.asarray(b, dtype=np.float64)
     out = b.copy()
     *lead, K, T, D = b.shape

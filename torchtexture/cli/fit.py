@@ -22,6 +22,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the takes' floor: 'auto' (default) puts each on the floor its feet "
                         "stand on; a height in metres (BVH y) lowers every take by it; 0 "
                         "takes them as recorded")
+    p.add_argument("--band-reach", default="1",
+                   help="each sampled band keeps frequencies up to this many bands above its "
+                        "own (default 1); 'none' keeps the kernel draws as drawn (the paper)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -36,9 +39,18 @@ def run(args: argparse.Namespace) -> int:
         except ValueError:
             raise StyleModelError(f"--floor must be 'auto' or a height in metres, got "
                                   f"{floor!r}") from None
+    reach = args.band_reach
+    if str(reach).lower() == "none":
+        reach = None
+    else:
+        try:
+            reach = int(reach)
+        except ValueError:
+            raise StyleModelError(f"--band-reach must be a whole number ≥ 1 or 'none', got "
+                                  f"{reach!r}") from None
     takes = [read_bvh(t, scale=args.scale) for t in args.takes]
     model = StyleModel(bands=args.bands, order=args.order, sigma_scale=args.sigma_scale,
-                       fps=args.fps, floor=floor).fit(takes)
+                       fps=args.fps, floor=floor, band_reach=reach).fit(takes)
     path = model.save(args.output)
     print(model)
     print(f"wrote {path}")

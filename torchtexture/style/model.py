@@ -32,11 +32,19 @@ from .phase_model import PhaseModel
 from .plan import FootPlan
 from .refine import RefineParams, RefineProblem
 from .sampler import SamplerTables, build_tables, conditioning_levels
-from .synthesis import Synthesis, build_plan, model_gait, refine_problem, synthesize
+from .synthesis import (
+    Synthesis,
+    build_plan,
+    check_band_reach,
+    model_gait,
+    refine_problem,
+    synthesize,
+)
 
 FORMAT = "torchtexture.StyleModel"
-FORMAT_VERSION = 3  # 3: takes on their floor (the `floor` parameter); 2: the state is a
-#                    checksummed payload; 1 (no checksum). 1 and 2 load with floor=0.0
+FORMAT_VERSION = 4  # 4: band-limited draws (the `band_reach` parameter); 3: takes on their
+#                    floor (`floor`); 2: the state is a checksummed payload; 1 (no checksum).
+#                    1 and 2 load with floor=0.0, 1 to 3 with band_reach=None (as they drew)
 
 
 class StyleModel:
@@ -128,9 +136,7 @@ class StyleModel:
         if not 0 < self.shrinkage <= 1:
             raise StyleModelError(f"shrinkage must be in (0, 1], got {self.shrinkage}")
         _check_floor(self.floor)
-        r = self.band_reach
-        if r is not None and (isinstance(r, bool) or not isinstance(r, int) or r < 1):
-            raise StyleModelError(f"band_reach must be a whole number ≥ 1 or None, got {r!r}")
+        check_band_reach(self.band_reach)
 
     @property
     def is_fitted(self) -> bool:
@@ -392,7 +398,7 @@ class StyleModel:
         if not isinstance(state, dict) or state.get("format") != FORMAT:
             raise StyleModelError(f"{p}: not a torchtexture style model (no "
                                   f"'{FORMAT}' header)")
-        if state.get("version") not in (1, 2, FORMAT_VERSION):
+        if state.get("version") not in (1, 2, 3, FORMAT_VERSION):
             raise StyleModelError(f"{p}: style model format version {state.get('version')!r} "
                                   f"is not supported (this torchtexture reads 1 to "
                                   f"{FORMAT_VERSION}): save it again with this version")
@@ -405,7 +411,9 @@ class StyleModel:
                               "its walks stand where its takes' feet stood (CMU: 6-8 mm above "
                               "y = 0, so refinement straightens the stance leg); fit it again "
                               "for walks on the floor", stacklevel=2)
-            model = cls(**{"floor": 0.0, **state["params"]})
+            # files from before ``band_reach`` drew their bands unfiltered: so they still do
+            # (a crowd manifest's regenerate command gives the same walker)
+            model = cls(**{"floor": 0.0, "band_reach": None, **state["params"]})
             model._check_params()
             model.spec_ = FeatureSpec.from_dict(state["spec"])
             model.take_names_ = list(state["take_names"])
@@ -510,3 +518,4 @@ def merge_rare_phases(label_takes: Sequence[np.ndarray], min_frames: int) -> lis
             lab[s:e] = segs[before[-1] if before else kept[0]][0] if kept else commonest
         out.append(lab)
     return out
+

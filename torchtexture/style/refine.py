@@ -148,7 +148,7 @@ class RefineParams:
         root_accel_y: the root's vertical acceleration (m/s²) above which the hard terms
             penalise it — or the sample's own at that frame where higher (``None``: not
             penalised). The feet alone do not hold the pelvis height: to reach its footfalls a
-            funky walker's refined pelvis moved by up to 0.10 m in a frame (8–13 of 20 walkers
+            funky walker's refined pelvis moved by up to 0.10 m in a frame (3–13 of 20 walkers
             per plan over 5 cm, up to 157 m/s²; its takes at most 4.4 cm a frame, 11.8 m/s²).
             The normal walk's takes peak at 20.5 m/s², its refined walkers at 15–19.
     """
@@ -594,7 +594,8 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     fps2 = float(prob.fps) ** 2
     own_y = None  # (B, T - 2) the vertical acceleration the root may have: the sample's own
     if p.root_accel_y is not None and T > 2:
-        hy = raw_table[..., prob.spec.column(ROOT_DERIVED[0])]
+        # root.height is column 0 of the full DOF table (a constant when not modelled)
+        hy = prob.spec.full_columns(raw_table, [0])[..., 0]
         own_y = ((hy[:, 2:] - 2 * hy[:, 1:-1] + hy[:, :-2]).abs() * fps2).clamp(
             min=p.root_accel_y)
     start_pose = None if starts is None else starts.to(dtype)

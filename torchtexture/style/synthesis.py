@@ -11,6 +11,7 @@ floor where it put them).
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -21,6 +22,7 @@ from .._signal import moving_average
 from ..analysis.bands import band_limited
 from ..analysis.gait import GaitStats, foot_yaw, gait_statistics
 from ..analysis.phases import phase_progress
+from ..errors import StyleModelError
 from ..motion.features import ROOT_DERIVED, RootStart
 from ..motion.feet import find_feet
 from ..motion.limbs import Limbs
@@ -32,6 +34,13 @@ from .sampler import sample_bands
 from .window_density import WindowDensity
 
 MAX_FLIGHT = 0.25  # s: a timeline plan's flights up to this long are closed (a walk has none)
+
+
+def check_band_reach(reach) -> None:
+    """``StyleModel.band_reach``: ``None`` or a whole number ≥ 1 (``StyleModelError``)."""
+    if reach is not None and (isinstance(reach, bool) or not isinstance(reach, numbers.Integral)
+                              or reach < 1):
+        raise StyleModelError(f"band_reach must be a whole number ≥ 1 or None, got {reach!r}")
 
 
 def character_seed(seed: int, index: int) -> int:
@@ -336,8 +345,9 @@ def synthesize(model, n: int, frames: int | None, seed: int | torch.Generator = 
         prog = torch.cat([q for _, q in tl])
     raw_bands = sample_bands(model.tables_, phases, gens, progress=progress,
                              timeline_progress=prog)
+    check_band_reach(model.band_reach)
     if model.band_reach is not None:
-        raw_bands = torch.as_tensor(band_limited(raw_bands.numpy(), model.band_reach,
+        raw_bands = torch.as_tensor(band_limited(raw_bands.numpy(), int(model.band_reach),
                                                  model.wavelet), dtype=raw_bands.dtype)
     starts = torch.zeros(n, 3, dtype=torch.float64)
     if plans is not None:

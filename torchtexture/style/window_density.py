@@ -285,9 +285,10 @@ class _WindowKernelSums(torch.autograd.Function):
                 # CPU's very slow denormal path; a sum changes by less than M·e^-80
                 w.sub_(top.unsqueeze(-1)).clamp_(min=-80.0).exp_()
                 total = w.sum(-1)
-                value = top + torch.log(total) - 0.5 * (qc * qc).sum(-1)  # (G, n)
-                # summed over all (padded) rows: a sum over G of one column alone is a
-                # contiguous reduction whose rounding differs from a column among many
+                value = top + torch.log(total) - 0.5 * (qc * qc).sum(-1)  # (G, max(n, 48))
+                # summed over G for all the padded query columns, then cut to the n real
+                # ones: a sum over G of one column alone is a contiguous reduction whose
+                # rounding differs from that of the same column among many
                 out.index_add_(0, torch.div(rc, T, rounding_mode="floor"), value.sum(0)[:n])
                 if want:
                     gq = (torch.bmm(w, data) / total.unsqueeze(-1) - qc)[:, :n]
