@@ -9,7 +9,14 @@ import numpy as np
 import pytest
 
 from torchtexture import StyleModel
-from torchtexture.analysis.phases import FLIGHT, LEFT_FLAT, LEFT_TOE, RIGHT_FLAT, RIGHT_TOE
+from torchtexture.analysis.phases import (
+    BOTH_FLAT,
+    FLIGHT,
+    LEFT_FLAT,
+    LEFT_TOE,
+    RIGHT_FLAT,
+    RIGHT_TOE,
+)
 from torchtexture.style.plan import HEEL_LIFT, Footfall, FootPlan, PlanError
 
 
@@ -151,6 +158,31 @@ def test_from_timeline_keeps_two_footfalls_of_a_foot_the_sample_moved_between_th
     centre["right"][11:, 1] = np.linspace(0.4, 0.8, T - 11)
     yaw = {"left": np.zeros(T), "right": np.zeros(T)}
     assert FootPlan.from_timeline(hand, centre, yaw, 30.0, max_flight=4).footfalls[0].end == 14
+
+
+def test_from_timeline_splits_a_footfall_the_sample_glides_through():
+    """A right footfall whose sampled foot glides 0.8 m while the left taps in its middle is
+    split at the tap: two right footfalls, each where the foot was, the left between; a glide
+    of 0.3 m, or no frame of the other foot down inside it, leaves one footfall."""
+    lab = np.array([RIGHT_FLAT] * 12 + [BOTH_FLAT] * 3 + [RIGHT_FLAT] * 13)
+    T = len(lab)
+    centre = {"left": np.tile([0.1, 0.9], (T, 1)), "right": np.tile([-0.1, 0.0], (T, 1))}
+    centre["right"][:, 1] = np.linspace(0.0, 0.8, T)
+    yaw = {"left": np.zeros(T), "right": np.zeros(T)}
+    rights = [f for f in FootPlan.from_timeline(lab, centre, yaw, 30.0).footfalls
+              if f.foot == "right"]
+    assert [(f.start, f.end) for f in rights] == [(0, 12), (15, 28)]
+    assert rights[1].position[1] > rights[0].position[1] + 0.4
+    one = FootPlan.from_timeline(lab, centre, yaw, 30.0, max_stray=None).footfalls
+    assert [(f.foot, f.start, f.end) for f in one if f.foot == "right"] == [("right", 0, 28)]
+    centre["right"][:, 1] = np.linspace(0.0, 0.3, T)  # strays 0.15 m from its mean
+    assert len([f for f in FootPlan.from_timeline(lab, centre, yaw, 30.0).footfalls
+                if f.foot == "right"]) == 1
+    alone = np.array([RIGHT_FLAT] * T)
+    centre["right"][:, 1] = np.linspace(0.0, 0.8, T)
+    assert len(FootPlan.from_timeline(alone, centre, yaw, 30.0).footfalls) == 1
+    with pytest.raises(PlanError, match="max_stray"):
+        FootPlan.from_timeline(lab, centre, yaw, 30.0, max_stray=0.0)
 
 
 def test_from_timeline_lifts_a_heel_the_sample_lifts():

@@ -377,7 +377,7 @@ class FootPlan:
                       heel_lift: float = HEEL_LIFT,
                       toe_height: Mapping[str, np.ndarray] | None = None,
                       toe_lift: float = 0.04, max_flight: int = 0,
-                      max_glide: float = 0.15) -> FootPlan:
+                      max_glide: float = 0.15, max_stray: float | None = 0.3) -> FootPlan:
         """Footfalls from a phase timeline (e.g. a raw sample's) and where its feet are.
 
         A foot is down with its heel in its own flat phase (and "both flat"), on its toe in its
@@ -394,7 +394,11 @@ class FootPlan:
         that foot more than ``max_glide`` from one to the other (the funky walk's
         timelines have 1-7-frame flights, 6 % of their frames; its takes' "flight" frames are
         a foot gliding on the floor, which pinned feet cannot do and swinging ones float
-        over).
+        over). A footfall whose foot the sample moves more than ``max_stray`` from the mean
+        of where it is is split where the other foot is down for 3 frames or more (not at its
+        ends): the foot lifts there and lands again. The funky walk's raw stance feet glide up
+        to 0.73 m in one footfall while the body walks on; pinned at one place, the leg could
+        not reach it (17 mm missed).
 
         Args:
             labels: ``(T,)`` phase labels.
@@ -404,7 +408,12 @@ class FootPlan:
             max_flight: the longest flight (frames) that is closed; 0 closes none.
             max_glide: a flight between two footfalls of one foot stays open where the
                 sample moved that foot more than this (m) from one to the other.
+            max_stray: split a footfall whose sampled foot strays more than this (m) from
+                its mean position; ``None`` splits none.
         """
+        if max_stray is not None and not (math.isfinite(max_stray) and max_stray > 0):
+            raise PlanError(f"max_stray must be a positive distance (m) or None, got "
+                            f"{max_stray!r}")
         labels = np.asarray(labels)
         heel = {"left": np.isin(labels, (LEFT_FLAT, BOTH_FLAT)),
                 "right": np.isin(labels, (RIGHT_FLAT, BOTH_FLAT))}
@@ -459,6 +468,25 @@ class FootPlan:
                         np.subtract(centre[s][b], centre[s][a - 1])) > max_glide:
                     continue  # it lands again where the sample swung it: two footfalls
                 toe[s][a:b] = True
+        if max_stray is not None:
+            # a footfall the sample's foot glides through is split where the other foot is
+            # down: the foot lifts there and lands again (pinned, a glide cannot be followed)
+            for s in SIDES:
+                o = SIDES[1 - SIDES.index(s)]
+                other = heel[o] | toe[o]
+                for a, b in mask_runs(heel[s] | toe[s]):
+                    c = np.asarray(centre[s][a:b], dtype=np.float64)
+                    if len(c) < 6 or np.linalg.norm(c - c.mean(0), axis=1).max() <= max_stray:
+                        continue
+                    # 3 frames or more of the other foot down (a shorter tap is dropped by
+                    # ``tidied``, which would leave a flight), not at the footfall's ends
+                    runs = [(x, y) for x, y in mask_runs(other[a:b])
+                            if x >= 2 and y <= b - a - 2 and y - x >= 3]
+                    if runs:
+                        mid = (b - a) / 2
+                        x, y = min(runs, key=lambda r: abs((r[0] + r[1]) / 2 - mid))
+                        heel[s][a + x:a + y] = False
+                        toe[s][a + x:a + y] = False
         for s in SIDES:
             # a toe part belongs to the footfall before it: drop heel frames after a toe part
             # within one contact run, so each run is flat first and then on the toe (runs of
