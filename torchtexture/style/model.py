@@ -518,4 +518,3 @@ def merge_rare_phases(label_takes: Sequence[np.ndarray], min_frames: int) -> lis
             lab[s:e] = segs[before[-1] if before else kept[0]][0] if kept else commonest
         out.append(lab)
     return out
-

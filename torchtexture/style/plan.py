@@ -45,6 +45,13 @@ from ..errors import TorchTextureError
 from ..motion.skeleton import Skeleton
 
 SIDES = ("left", "right")
+
+
+def other_foot(side: str) -> str:
+    """The foot that is not ``side`` (``"left"`` ↔ ``"right"``)."""
+    return SIDES[1 - SIDES.index(side)]
+
+
 PLAN_FORMAT = "torchtexture.FootPlan"
 PLAN_VERSION = 1
 
@@ -472,7 +479,7 @@ class FootPlan:
             # a footfall the sample's foot glides through is split where the other foot is
             # down: the foot lifts there and lands again (pinned, a glide cannot be followed)
             for s in SIDES:
-                o = SIDES[1 - SIDES.index(s)]
+                o = other_foot(s)
                 other = heel[o] | toe[o]
                 for a, b in mask_runs(heel[s] | toe[s]):
                     c = np.asarray(centre[s][a:b], dtype=np.float64)
@@ -559,7 +566,7 @@ class FootPlan:
         frames = max(int(round((t_strike[-1] + stance[-1]) * fps)), int(strike[-1]) + 2)
         ffs = []
         for k in range(steps):
-            foot = first if k % 2 == 0 else ("left" if first == "right" else "right")
+            foot = first if k % 2 == 0 else other_foot(first)
             side = 0.5 * W[k] * (left_sign if foot == "left" else -left_sign)
             pos = np.array([x[k], z[k]]) + side * lat[k]
             turn = math.radians(stats.toe_out[foot]) * (1 if foot == "left" else -1)

@@ -447,6 +447,11 @@ def _slots(phases: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     return lut[phases]
 
 
+def _second_difference(x: torch.Tensor) -> torch.Tensor:
+    """``x[t+1] − 2 x[t] + x[t−1]`` along frames: ``(B, T, ...) -> (B, T − 2, ...)``."""
+    return x[:, 2:] - 2 * x[:, 1:-1] + x[:, :-2]
+
+
 def _roughness(x: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
     """Mean squared second difference along time of ``x`` ``(B, T, ..., D)`` → ``(B,)``;
     with ``weight`` ``(D,)``, the squares of column ``d`` weigh ``weight[d]`` and are summed
@@ -596,8 +601,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     if p.root_accel_y is not None and T > 2:
         # root.height is column 0 of the full DOF table (a constant when not modelled)
         hy = prob.spec.full_columns(raw_table, [0])[..., 0]
-        own_y = ((hy[:, 2:] - 2 * hy[:, 1:-1] + hy[:, :-2]).abs() * fps2).clamp(
-            min=p.root_accel_y)
+        own_y = (_second_difference(hy).abs() * fps2).clamp(min=p.root_accel_y)
     start_pose = None if starts is None else starts.to(dtype)
     floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
     point_joints, point_local = prob.geom.points()
@@ -675,17 +679,16 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         # the correction may not make the pelvis jump to reach a foot: the root's acceleration
         # stays under root_accel, or under the sampled path's own where that is higher (the
         # style's own peaks are kept; the path is detached, only the correction answers)
-        acc = (root_xz[:, 2:] - 2 * root_xz[:, 1:-1] + root_xz[:, :-2]).norm(dim=-1) * fps2
+        acc = _second_difference(root_xz).norm(dim=-1) * fps2
         with torch.no_grad():
             path_xz = root_xz - o[..., :2]
-            own = ((path_xz[:, 2:] - 2 * path_xz[:, 1:-1] + path_xz[:, :-2]).norm(dim=-1)
-                   * fps2).clamp(min=p.root_accel)
+            own = (_second_difference(path_xz).norm(dim=-1) * fps2).clamp(min=p.root_accel)
         accel = torch.relu(acc - own).pow(2).mean(-1) if T > 2 else fl * 0.0
         if own_y is not None:
             # nor jump up or down to reach one: the vertical acceleration stays under
             # root_accel_y, or under the sample's own where that is higher
             ry = world[..., 0, 1]
-            acc_y = (ry[:, 2:] - 2 * ry[:, 1:-1] + ry[:, :-2]).abs() * fps2
+            acc_y = _second_difference(ry).abs() * fps2
             accel = accel + torch.relu(acc_y - rows(own_y, sel)).pow(2).mean(-1)
         path_err = ((root_xz - rows(tg.path, sel)[..., :2]).pow(2).sum(-1).mean(-1) / 0.1**2
                     * rows(tg.has_path, sel).to(dtype))
