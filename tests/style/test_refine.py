@@ -176,21 +176,65 @@ def test_the_root_height_takes_short_steps(model):
 
 
 def test_sole_points_are_the_humanoids_foot_box_corners(walk_35_01):
+    """The sole points are the bottom corners of the humanoid's foot boxes, and with the top
+    corners they are all eight corners of every box: what refinement keeps above the floor
+    is what the check's contacts measure."""
     take = walk_35_01.slice(1, 40)
     skel = take.skeleton
     hum = build_humanoid(skel)
     rep = replay(hum, take)
     rot, trans = skel.local_transforms(torch.as_tensor(take.channels))
     pos, wrot = skel.forward_kinematics(rot, trans)
+
+    def world(joints, local):
+        return (pos[:, joints] + (wrot[:, joints] @ torch.as_tensor(local)[..., None])
+                [..., 0]).numpy()
+
     for side, foot in find_feet(skel).items():
         so = sole(skel, foot)
-        pts = (pos[:, so.joints] + (wrot[:, so.joints] @ torch.as_tensor(so.local)[..., None])
-               [..., 0]).numpy()
+        pts = world(so.joints, so.local)
+        top = world(so.top_joints, so.top_local)
         g = hum.foot_geoms[side]
         corners = mujoco_to_bvh(box_corners(rep.geom_xpos[:, g], rep.geom_xmat[:, g],
                                             hum.model.geom_size[g]))
         d = np.linalg.norm(pts[:, :, None] - corners[:, None], axis=-1).min(-1)
         assert d.max() < 1e-9
+        both = np.concatenate([pts, top], axis=1)  # (T, 2P, 3)
+        assert both.shape[1] == corners.shape[1]
+        d = np.linalg.norm(corners[:, :, None] - both[:, None], axis=-1).min(-1)
+        assert d.max() < 1e-9  # every corner of every box is one of them
+        # in a real walk no foot turns over: every top corner is above the sole's
+        assert (top[..., 1] > pts[..., 1]).all()
+
+
+def test_floor_violations_guard_every_corner_and_weigh_the_heel_rise_as_a_pin():
+    """A top corner under the floor (a foot turned over) is a floor violation as a sole point
+    under it is; a heel short of the style's rise is a missed target (``heel_v``, weighed as
+    a pin), a floor violation only where it is under the floor itself."""
+    from torchtexture.style.refine import _floor_violations
+
+    y = torch.zeros(1, 2, 2, 2, dtype=torch.float64)  # (b, T, feet, P): on the floor
+    top = torch.full_like(y, 0.03)
+    low, heel = torch.zeros_like(y), torch.zeros_like(y, dtype=torch.bool)
+    floor = torch.zeros(1, dtype=torch.float64)
+    fv, hv, below = _floor_violations(y, top, low, heel, floor)
+    assert float(fv.abs().max()) == 0 and float(hv.abs().max()) == 0
+    assert float(below.max()) == 0
+    top[0, 1, 0, 1] = -0.012  # a top corner 12 mm under the floor
+    y[0, 0, 1, 0] = -0.002  # a sole point 2 mm under
+    low[0, 1, 1], heel[0, 1, 1] = 0.05, True  # a heel to rise 5 cm
+    y[0, 1, 1, 0], y[0, 1, 1, 1] = 0.01, -0.003  # 4 cm short; 5.3 cm short and under
+    fv, hv, below = _floor_violations(y, top, low, heel, floor)
+    assert float(fv[0, 1, 0, 1, 1]) == pytest.approx(0.012)
+    assert float(fv[0, 0, 1, 0, 0]) == pytest.approx(0.002)
+    assert float(fv[0, 1, 1, 0, 0]) == 0.0  # short of the rise, not of the floor
+    assert float(fv[0, 1, 1, 1, 0]) == pytest.approx(0.003)
+    assert hv[0, 1, 1].tolist() == pytest.approx([0.04, 0.053])
+    assert float(hv.sum()) == pytest.approx(0.093)  # nothing else is a heel
+    assert float(below.max()) == pytest.approx(0.012)
+    # a heel rise is no floor violation at all where the bound is not a heel's
+    fv2, _, _ = _floor_violations(y, top, low, torch.zeros_like(heel), floor)
+    assert float(fv2[0, 1, 1, 0, 0]) == pytest.approx(0.04)
 
 
 def test_the_ball_is_the_toe_box_s_and_carries_a_foot_on_its_toes(model, refined):

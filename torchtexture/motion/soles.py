@@ -75,9 +75,16 @@ class SoleBox:
 
     def bottom_corners(self) -> np.ndarray:
         """The four bottom corners ``(4, 3)`` in :data:`CORNERS` order, joint frame."""
+        return self._face(-1.0)
+
+    def top_corners(self) -> np.ndarray:
+        """The four top corners ``(4, 3)``, above the bottom ones in the same order."""
+        return self._face(1.0)
+
+    def _face(self, side: float) -> np.ndarray:
         u, lat, up = self.rotation.T
         h = self.half
-        base = self.centre - h[2] * up
+        base = self.centre + side * h[2] * up
         return np.stack([base + s_u * h[0] * u + s_l * h[1] * lat
                          for s_u, s_l in ((-1, 1), (-1, -1), (1, 1), (1, -1))])
 
@@ -145,12 +152,18 @@ class Sole:
             toe (heel lifted) stands on its ``"toe"`` points (the heel box's front corners lie
             just above the ball, under the arch; without a toe box they lie on it).
         front: ``(P,)`` bool, the point lies on the front edge of its box.
+        top_joints, top_local: ``(P,)``, ``(P, 3)`` the boxes' top corners, likewise. A
+            foot turned over (its box tilted past 90°) has them lower than its sole; the
+            check's MuJoCo contacts measure every corner, so refinement keeps these above
+            the floor too.
     """
 
     joints: np.ndarray
     local: np.ndarray
     part: tuple[str, ...]
     front: np.ndarray
+    top_joints: np.ndarray
+    top_local: np.ndarray
 
     def world(self, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """The points in the world ``(T, P, 3)`` (BVH axes) from world joint positions
@@ -172,14 +185,15 @@ class Sole:
 
 def sole(skel: Skeleton, foot: Foot, params: SoleParams | None = None) -> Sole:
     """The bottom corners of ``foot``'s boxes as one :class:`Sole` (4 or 8 points)."""
-    joints, pts, part, front = [], [], [], []
+    joints, pts, tops, part, front = [], [], [], [], []
     for box in sole_boxes(skel, foot, params):
-        c = box.bottom_corners()
         joints += [box.joint] * 4
-        pts.append(c)
+        pts.append(box.bottom_corners())
+        tops.append(box.top_corners())
         part += [box.part] * 4
         front += [False, False, True, True]
-    return Sole(np.asarray(joints), np.concatenate(pts), tuple(part), np.asarray(front))
+    return Sole(np.asarray(joints), np.concatenate(pts), tuple(part), np.asarray(front),
+                np.asarray(joints), np.concatenate(tops))
 
 
 @dataclass(frozen=True)

@@ -17,21 +17,23 @@ character at once::
 *plant*: every sole point a footfall stands on — all of them while the heel is down, the toe
 box's while it is up — at its planned place on the floor (:mod:`~torchtexture.motion.soles`:
 the corners of the MuJoCo humanoid's foot boxes, so what is pinned is what the check
-measures). *accel*: the root's horizontal acceleration above ``root_accel`` or the
-sampled path's own (the root correction may not jerk the pelvis to reach a foot), and with
-``root_accel_y`` its vertical acceleration above that. *floor*: no
-sole point below the floor at any frame. *clearance*: a foot that is not down stays
-``approach_height`` above the floor on the frames next to its footfalls and ``clearance``
-above it further away; on a footfall's toe frames the back of the heel is as high as the
-style's is that long before toe off. The hard weight grows geometrically over the first part
-of the loop while the step size decays; once the hard weight has reached its last value (and after
+measures). *accel*: the root's horizontal acceleration above ``root_accel`` or the sampled
+path's own (the root correction may not jerk the pelvis to reach a foot), and with
+``root_accel_y`` its vertical acceleration above that. *floor*: no corner of a foot box
+below the floor at any frame — the sole points and the boxes' top corners, which a foot
+turned over puts lowest (the check's MuJoCo contacts measure all eight). *clearance*: a foot
+that is not down stays ``approach_height`` above the floor on the frames next to its
+footfalls and ``clearance`` above it further away; on a footfall's toe frames the back of
+the heel is as high as the style's is that long before toe off (a target weighed as a pin
+is, in *plant*). The hard weight grows geometrically over the first part of the loop while
+the step size decays; once the hard weight has reached its last value (and after
 ``min_iterations``), a character stops moving when its feet are within ``tolerance`` of
 every target, and is no longer computed; one that is not within it when the schedule's
 ``iterations`` are done goes on for up to ``extra_iterations`` more steps at the schedule's
 last step size (the root height's in full, see ``height_step``). Then a last pass, as the
 paper's, moves only the free leg and the upper body under the same objective without the
-path term: the root (its DOFs and its correction) is frozen on every frame and a leg wherever
-its foot is down, so planted feet stay where the main loop put them.
+path term: the root (its DOFs and its correction) is frozen on every frame and a leg
+wherever its foot is down, so planted feet stay where the main loop put them.
 
 Everything is batched over characters × bands × DOFs × frames; the kernel sums of the soft
 term are exact and chunked (:mod:`~torchtexture.style.window_density`).
@@ -98,13 +100,16 @@ class RefineParams:
             lr_end: the last.
         soft, smooth, path: weights of the style, smoothness and root-path terms.
         floor: weight of the floor and clearance term relative to the plant term (a sole
-            point 1 cm low costs what a pinned point 1 cm off costs, times this).
+            point 1 cm low costs what a pinned point 1 cm off costs, times this; per point
+            and frame, since the pinned points are 46 % of all, 4.6 times as much).
         hard: (first, last) weight of the plant, floor, clearance and root-acceleration
             terms.
         ramp: fraction of ``iterations`` over which the hard weight grows.
         soft_frames: fraction of frames the soft term scores per step (a fresh random subset
-            each step; 1.0 scores all). 0.12 rather than 0.15: the same figures on the normal
-            walk's plans, 5 % less time at 100 characters.
+            each step; 1.0 scores all; with the ±4-frame windows, 0.06 still puts a gradient
+            on 4 frames in 10 each step). 0.06 rather than 0.12: the same figures
+            on both walks' plans, 9 % less time at 100 characters (0.12 rather than 0.15
+            before: 5 % less).
         sole_lift: planted sole points stand this high above the floor. The style model puts
             its takes on their floor (``StyleModel(floor="auto")``), so its walks' planted feet
             stand on ``y = 0`` and pinning them here keeps the takes' legs. (Fitted on the
@@ -167,7 +172,7 @@ class RefineParams:
     ramp: float = 0.3
     smooth: float = 1.0
     path: float = 1.0
-    soft_frames: float = 0.12
+    soft_frames: float = 0.06
     sole_lift: float = 0.001
     approach_height: float = 0.018
     clearance: float = 0.015
@@ -265,14 +270,16 @@ class FootGeometry:
     flat: dict[str, FlatFoot]
 
     def points(self) -> tuple[list[int], np.ndarray]:
-        """The points refinement follows, for :func:`limb_points`: the root, then the left
-        and the right sole points — positions in ``limbs.joints`` ``(1 + 2P,)`` and offsets
-        in their joints' frames ``(1 + 2P, 3)``."""
+        """The points refinement follows, for :func:`limb_points`: the root, the left and
+        the right sole points, then the left and the right boxes' top corners — positions in
+        ``limbs.joints`` ``(1 + 4P,)`` and offsets in their joints' frames ``(1 + 4P, 3)``."""
         where = {j: k for k, j in enumerate(self.limbs.joints)}
         joints, local = [0], [np.zeros((1, 3))]
-        for s in SIDES:
-            joints += [where[int(j)] for j in self.soles[s].joints]
-            local.append(np.asarray(self.soles[s].local, dtype=np.float64))
+        for top in (False, True):
+            for s in SIDES:
+                so = self.soles[s]
+                joints += [where[int(j)] for j in (so.top_joints if top else so.joints)]
+                local.append(np.asarray(so.top_local if top else so.local, dtype=np.float64))
         return joints, np.concatenate(local)
 
 
@@ -293,6 +300,7 @@ class Targets:
     tether_radius: torch.Tensor
     tether_inner: torch.Tensor
     low: torch.Tensor
+    heel: torch.Tensor
     planted: torch.Tensor
     path: torch.Tensor
     has_path: torch.Tensor
@@ -389,6 +397,7 @@ def plan_targets(plans: Sequence[FootPlan], geom: FootGeometry, params: RefinePa
 
     return Targets(t(target), torch.as_tensor(pin), t(tether), torch.as_tensor(tmask),
                    t(tradius), t(tinner), t(np.maximum(low[..., None], heel_low)),
+                   torch.as_tensor(heel_low > low[..., None]),
                    torch.as_tensor(planted), t(path),
                    torch.as_tensor(has_path))
 
@@ -445,6 +454,34 @@ def _slots(phases: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
     lut = torch.full((int(max(int(labels.max()), int(phases.max()))) + 1,), 0, dtype=torch.int64)
     lut[labels] = torch.arange(len(labels))
     return lut[phases]
+
+
+def _floor_violations(y: torch.Tensor, top_y: torch.Tensor, low: torch.Tensor,
+                      heel: torch.Tensor, floor: torch.Tensor
+                      ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """How far the feet are under what holds them up (m, ≥ 0).
+
+    Args:
+        y, top_y: ``(b, T, 2, P)`` heights of the sole points and of the boxes' top corners.
+        low: ``(b, T, 2, P)`` each sole point's least height (the floor, a free foot's
+            clearance, a toe part's heel rise); heel: ``(b, T, 2, P)`` bool, where that is
+            the heel rise; floor: ``(b,)`` floor heights.
+
+    Returns:
+        ``floor_v`` ``(b, T, 2, P, 2)``: the sole points under their least height — the heel
+        rise's points under the floor only — and the top corners under the floor (a foot
+        turned over: the check's MuJoCo contacts measure every corner, so refinement keeps
+        them all up); ``heel_v`` ``(b, T, 2, P)``: a heel short of the style's rise, a target
+        missed that refinement weighs as it does a pin (as a floor it had weighed 4.6 times
+        more than a pin, and a funky walker whose toe part was five frames long turned its
+        foot over to lift its heel 75 mm in a frame); ``below`` ``(b, T, 2, P, 2)``: every
+        point under the floor.
+    """
+    f = floor.view(-1, 1, 1, 1)
+    low_v = torch.relu(low - y)
+    below = torch.stack([torch.relu(f - y), torch.relu(f - top_y)], dim=-1)
+    floor_v = torch.stack([torch.where(heel, below[..., 0], low_v), below[..., 1]], dim=-1)
+    return floor_v, low_v * heel, below
 
 
 def _second_difference(x: torch.Tensor) -> torch.Tensor:
@@ -605,6 +642,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     start_pose = None if starts is None else starts.to(dtype)
     floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
     point_joints, point_local = prob.geom.points()
+    P = prob.geom.soles["left"].local.shape[0]  # sole points (and top corners) per foot
     point_local = torch.as_tensor(point_local, dtype=dtype)
     history: list[dict] = []
 
@@ -651,12 +689,12 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         """Every term, per character ``(b,)``, of the characters ``sel`` (default all); no
         soft term without a ``density``; ``full``: all DOFs move (else the lower ones)."""
         x, table, o, zl = assemble(sel, full)
-        n = x.shape[0]
         world = limb_points(prob.spec, prob.geom.limbs, table, prob.fps, point_joints,
                             point_local, root_offset=o, start_pose=rows(start_pose, sel),
-                            path_table=table.detach())  # (b, T, 1 + 2P, 3)
+                            path_table=table.detach())  # (b, T, 1 + 4P, 3)
         root_xz = world[..., 0, 0::2]
-        pts = world[..., 1:, :].unflatten(-2, (2, -1))  # (b, T, 2, P, 3)
+        pts = world[..., 1:1 + 2 * P, :].unflatten(-2, (2, -1))  # (b, T, 2, P, 3)
+        top_y = world[..., 1 + 2 * P:, 1].unflatten(-1, (2, -1))  # (b, T, 2, P)
         err = (pts - rows(tg.target, sel)).pow(2).sum(-1)  # (b, T, 2, P)
         pin_b = rows(tg.pin, sel)
         pin = pin_b.to(dtype)
@@ -669,9 +707,10 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         plant = plant + over.pow(2).sum((1, 2, 3)) / n_pin / 0.01**2
         y = pts[..., 1]
         fl = rows(floors, sel)
-        floor_v = torch.relu(rows(tg.low, sel) - y)  # (b, T, 2, P)
-        below = torch.relu(fl.view(n, 1, 1, 1) - y)
-        floor = p.floor * floor_v.pow(2).mean((1, 2, 3)) / 0.01**2
+        floor_v, heel_v, below = _floor_violations(y, top_y, rows(tg.low, sel),
+                                                   rows(tg.heel, sel), fl)
+        plant = plant + heel_v.pow(2).sum((1, 2, 3)) / n_pin / 0.01**2
+        floor = p.floor * floor_v.pow(2).sum(-1).mean((1, 2, 3)) / 0.01**2
         soft = (fl * 0.0 if density is None else
                 -density.log_prob_frames(x, rows(slot, sel), rows(prog, sel), rows(use, sel)))
         smooth = (_roughness(zl, rough_w if full else None)
@@ -694,7 +733,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
                     * rows(tg.has_path, sel).to(dtype))
         with torch.no_grad():
             pin_err = torch.where(pin_b, err.sqrt(), torch.zeros_like(err)).amax((1, 2, 3))
-            below_max = below.amax((1, 2, 3))
+            below_max = below.amax((1, 2, 3, 4))
         return {"soft": soft, "plant": plant, "floor": floor, "smooth": smooth,
                 "path": path_err, "accel": accel, "pin_max": pin_err, "below_max": below_max,
                 "err": err, "x": x, "o": o}
