@@ -152,8 +152,19 @@ def test_feet_pull_on_the_root_height_through_a_detached_path(model):
     pts = limb_points(spec, prob.geom.limbs, x, 30.0, joints, torch.as_tensor(local),
                       path_table=x.detach())  # (T, Q, 3)
     pts[..., 1].sum().backward()
+    # in the order points() gives: the root, the left and right soles, their top corners
+    pos, rot = model.spec_.decode(table, 30.0).world()
+    P = len(prob.geom.soles["left"].local)
+    for k, s in enumerate(("left", "right")):
+        so = prob.geom.soles[s]
+        for q, (j, loc) in enumerate(((so.joints, so.local), (so.top_joints, so.top_local))):
+            want = so.world(pos, rot) if q == 0 else \
+                pos[:, j] + np.einsum("tpij,pj->tpi", rot[:, j], loc)
+            got = pts.detach()[:, 1 + 2 * P * q + P * k:1 + 2 * P * q + P * (k + 1)]
+            np.testing.assert_allclose(got.numpy(), want, atol=1e-6)
     h = spec.column("root.height")
-    # every point (the root and each sole point) moves one for one with the root's height
+    # every point (the root, each sole point and top corner) moves one for one with the
+    # root's height
     np.testing.assert_allclose(x.grad[:, h].numpy(), float(pts.shape[-2]), rtol=1e-9)
     path_cols = [spec.column(n) for n in ("root.forward_velocity", "root.side_velocity",
                                           "root.yaw_rate")]
@@ -417,6 +428,14 @@ def test_the_heel_rises_in_the_toe_part_as_in_the_style(model):
     assert low[back] == pytest.approx(plan.floor + float(want[0]))
     assert 0.03 < float(want[0]) <= g.heel_rise[0]
     assert (low[~back] == plan.floor).all()
+    # that least height is the heel rise's (weighed as a pin), and only on toe frames
+    assert tg.heel[0, f.end - 1, i].numpy().tolist() == back.tolist()
+    toe_frames = np.zeros(plan.frames, bool)
+    for ff in plan.footfalls:
+        if ff.foot == f.foot:
+            toe_frames[ff.heel_off:ff.end] = True
+    assert not tg.heel[0, ~toe_frames, i].any()
+    assert tg.heel[0, toe_frames, i].any(-1).sum() > 0
     syn = model.synthesize(2, plan=[plan, plan], refine=True, seed=3, refine_params=FAST)
     toe = np.isin(plan.labels(), (LEFT_TOE, RIGHT_TOE))
     for m in syn.motions:

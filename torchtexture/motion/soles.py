@@ -143,7 +143,7 @@ def sole_boxes(skel: Skeleton, foot: Foot, params: SoleParams | None = None) -> 
 
 @dataclass(frozen=True)
 class Sole:
-    """The sole points of one foot.
+    """The sole points of one foot, and its boxes' top corners.
 
     Attributes:
         joints: ``(P,)`` joint each point is fixed to.
@@ -184,7 +184,8 @@ class Sole:
 
 
 def sole(skel: Skeleton, foot: Foot, params: SoleParams | None = None) -> Sole:
-    """The bottom corners of ``foot``'s boxes as one :class:`Sole` (4 or 8 points)."""
+    """The bottom corners of ``foot``'s boxes as one :class:`Sole` (4 or 8 points), with the
+    top corners above them."""
     joints, pts, tops, part, front = [], [], [], [], []
     for box in sole_boxes(skel, foot, params):
         joints += [box.joint] * 4

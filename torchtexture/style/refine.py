@@ -10,7 +10,7 @@ the velocities keep the style's own values under the soft term. One objective, f
 character at once::
 
     loss = soft · (−mean log-likelihood of every DOF's band windows)           (the style)
-         + hard(i) · (plant + floor_w · (floor + clearance))                    (the feet)
+         + hard(i) · (plant + heel + floor_w · (floor + clearance))             (the feet)
          + hard(i) · accel                                                      (the root)
          + smooth · ‖second difference of the corrections‖² + path · ‖root − plan path‖²
 
@@ -100,8 +100,10 @@ class RefineParams:
             lr_end: the last.
         soft, smooth, path: weights of the style, smoothness and root-path terms.
         floor: weight of the floor and clearance term relative to the plant term (a sole
-            point 1 cm low costs what a pinned point 1 cm off costs, times this; per point
-            and frame, since the pinned points are 46 % of all, 4.6 times as much).
+            point or a box's top corner 1 cm low costs what a pinned point 1 cm off costs,
+            times this; per point and frame about half of that, the normal walk's plans
+            pinning 46 % of their points: 4.6 times a pin). A toe part's heel rise is not
+            weighed so: it is a target, weighed as a pin is.
         hard: (first, last) weight of the plant, floor, clearance and root-acceleration
             terms.
         ramp: fraction of ``iterations`` over which the hard weight grows.
@@ -135,10 +137,10 @@ class RefineParams:
             it does not creep in (the one-sided bound let refined feet come in at half the
             takes' speed, and the contact detector read their strikes early).
         tolerance: a character is done when every pinned point is this close to its target
-            and no sole point is below the floor by more than this. A pinned foot still moves
-            within it, so it sets the skate against the steps taken (default plan, 20
-            characters: 3 mm 0.76 mm skate after 87 steps, 2.5 mm ~0.5 after ~95, 2 mm 0.31
-            after 107; the held-out walk 0.88 / 0.66 / 0.43 mm).
+            and no corner of a foot box is below the floor by more than this. A pinned
+            foot still moves within it, so it sets the skate against the steps taken
+            (default plan, 20 characters: 3 mm 0.76 mm skate after 87 steps, 2.5 mm ~0.5
+            after ~95, 2 mm 0.31 after 107; the held-out walk 0.88 / 0.66 / 0.43 mm).
         miss: a footfall whose worst pinned point is further than this is reported missed.
         window: frames either side in the soft term's densities (paper: 8).
         betas, eps: Adam's.
@@ -290,8 +292,9 @@ class Targets:
     ``tether_mask`` ``(B, T, 2, P)`` and ``tether_radius`` ``(B, T, 2)``: near a footfall, how
     far a point may be from where it lands or lifted off, and ``tether_inner`` ``(B, T, 2)``
     how far it is at least; ``low`` ``(B, T, 2, P)`` the least
-    height of each foot's sole points, ``planted`` ``(B, T, 2)`` bool, ``path`` ``(B, T, 3)``
-    or ``None`` and ``has_path`` ``(B,)``."""
+    height of each foot's sole points, ``heel`` ``(B, T, 2, P)`` bool where that is a toe
+    part's heel rise (a target, weighed as a pin), ``planted`` ``(B, T, 2)`` bool, ``path``
+    ``(B, T, 3)`` or ``None`` and ``has_path`` ``(B,)``."""
 
     target: torch.Tensor
     pin: torch.Tensor
@@ -643,6 +646,9 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
     point_joints, point_local = prob.geom.points()
     P = prob.geom.soles["left"].local.shape[0]  # sole points (and top corners) per foot
+    if len(point_joints) != 1 + 4 * P:
+        raise ValueError("the two feet must have as many sole points each "
+                         f"({P} left, {(len(point_joints) - 1) // 2 - P} right)")
     point_local = torch.as_tensor(point_local, dtype=dtype)
     history: list[dict] = []
 
@@ -694,7 +700,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
                             path_table=table.detach())  # (b, T, 1 + 4P, 3)
         root_xz = world[..., 0, 0::2]
         pts = world[..., 1:1 + 2 * P, :].unflatten(-2, (2, -1))  # (b, T, 2, P, 3)
-        top_y = world[..., 1 + 2 * P:, 1].unflatten(-1, (2, -1))  # (b, T, 2, P)
+        top_y = world[..., 1 + 2 * P:1 + 4 * P, 1].unflatten(-1, (2, -1))  # (b, T, 2, P)
         err = (pts - rows(tg.target, sel)).pow(2).sum(-1)  # (b, T, 2, P)
         pin_b = rows(tg.pin, sel)
         pin = pin_b.to(dtype)

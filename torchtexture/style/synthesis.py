@@ -27,7 +27,7 @@ from ..motion.features import ROOT_DERIVED, RootStart
 from ..motion.feet import find_feet
 from ..motion.limbs import Limbs
 from ..motion.motion import Motion
-from ..motion.soles import flat_foot, sole
+from ..motion.soles import SoleError, flat_foot, sole
 from .plan import SIDES, FootPlan, PlanError, left_sign, plan_labels_for
 from .refine import FootGeometry, RefineParams, RefineProblem, RefineResult, refine
 from .sampler import sample_bands
@@ -112,7 +112,12 @@ def refine_problem(model, window: int = 4) -> RefineProblem:
     # the chains down to the joints the sole points hang from (not to the toe tips: no sole
     # point hangs there; on a rig whose toe tip is a joint with channels, those DOFs fall in
     # the upper set, moved by the last pass only — they do not move a sole point)
-    limbs = Limbs.of(spec, sorted({int(j) for so in soles.values() for j in so.joints}))
+    limbs = Limbs.of(spec, sorted({int(j) for so in soles.values()
+                                   for j in (*so.joints, *so.top_joints)}))
+    if len(soles["left"].local) != len(soles["right"].local):
+        raise SoleError(f"the feet have {len(soles['left'].local)} and "
+                        f"{len(soles['right'].local)} sole points: refinement needs both feet "
+                        "alike (a toe box on both, or on neither)")
     geom = FootGeometry(limbs, soles, {s: flat_foot(skel, fd[s]) for s in SIDES})
     joints = spec.dof_joints
     in_limb = np.isin(joints, limbs.joints)
