@@ -99,19 +99,19 @@ class RefineParams:
         lr: first Adam step, in band-std units (the root offset: in units of 5 cm);
             lr_end: the last.
         soft, smooth, path: weights of the style, smoothness and root-path terms.
-        floor: weight of the floor and clearance term relative to the plant term (a sole
-            point or a box's top corner 1 cm low costs what a pinned point 1 cm off costs,
-            times this; per point and frame about half of that, the normal walk's plans
-            pinning 46 % of their points: 4.6 times a pin). A toe part's heel rise is not
-            weighed so: it is a target, weighed as a pin is.
+        floor: weight of the floor and clearance term relative to the plant term. The floor
+            term averages over every point and frame, the plant term over the pinned ones
+            (46 % of them on the normal walk's plans), so per point and frame a sole point or
+            a box's top corner 1 cm low costs 4.6 times what a pinned point 1 cm off costs.
+            A toe part's heel rise is not weighed so: it is a target, weighed as a pin is.
         hard: (first, last) weight of the plant, floor, clearance and root-acceleration
             terms.
         ramp: fraction of ``iterations`` over which the hard weight grows.
         soft_frames: fraction of frames the soft term scores per step (a fresh random subset
             each step; 1.0 scores all; with the ±4-frame windows, 0.06 still puts a gradient
-            on 4 frames in 10 each step). 0.06 rather than 0.12: the same figures
-            on both walks' plans, 9 % less time at 100 characters (0.12 rather than 0.15
-            before: 5 % less).
+            on 4 frames in 10 each step). 0.06 rather than 0.12: the same figures on both
+            walks' plans, 9 % less time at 100 characters (0.12 rather than 0.15 before: 5 %
+            less).
         sole_lift: planted sole points stand this high above the floor. The style model puts
             its takes on their floor (``StyleModel(floor="auto")``), so its walks' planted feet
             stand on ``y = 0`` and pinning them here keeps the takes' legs. (Fitted on the
