@@ -218,6 +218,24 @@ def test_sole_points_are_the_humanoids_foot_box_corners(walk_35_01):
         assert (top[..., 1] > pts[..., 1]).all()
 
 
+def test_feet_with_a_toe_box_on_one_side_only_are_refused_by_name():
+    from synthetic import walker
+
+    from torchtexture.motion.feet import Foot
+    from torchtexture.motion.soles import SoleError
+    from torchtexture.style.synthesis import check_soles
+
+    skel = walker()
+    j = {n: i for i, n in enumerate(skel.names)}
+    left = Foot(j["LeftFoot"], j["LeftToeBase"], j["LeftToeBase_End"])
+    right = Foot(j["RightFoot"], j["RightToeBase"], j["RightToeBase_End"])
+    check_soles({"left": sole(skel, left), "right": sole(skel, right)})  # 8 and 8
+    flat = Foot(right.ankle, right.ankle, right.toe)  # no toe joint: a heel box only
+    assert len(sole(skel, flat).local) == 4
+    with pytest.raises(SoleError, match="left foot has 8 sole points and the right 4"):
+        check_soles({"left": sole(skel, left), "right": sole(skel, flat)})
+
+
 def test_floor_violations_guard_every_corner_and_weigh_the_heel_rise_as_a_pin():
     """A top corner under the floor (a foot turned over) is a floor violation as a sole point
     under it is; a heel short of the style's rise is a missed target (``heel_v``, weighed as

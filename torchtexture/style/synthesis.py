@@ -103,6 +103,16 @@ def data_motions(model) -> list[Motion]:
             for b, name in zip(model.band_takes_, model.take_names_, strict=True)]
 
 
+def check_soles(soles: dict) -> None:
+    """Refinement follows both feet's sole points as one ``(2, P)`` block: raise
+    :class:`~torchtexture.motion.soles.SoleError` where the feet have different numbers
+    (a toe box on one foot only)."""
+    n = {s: len(soles[s].local) for s in SIDES}
+    if n["left"] != n["right"]:
+        raise SoleError(f"the left foot has {n['left']} sole points and the right {n['right']}: "
+                        "refinement needs both feet alike (a toe box on both, or on neither)")
+
+
 def refine_problem(model, window: int = 4) -> RefineProblem:
     """The refinement tables of a fitted model: feet, DOF groups and soft-term densities."""
     spec = model.spec_
@@ -114,10 +124,7 @@ def refine_problem(model, window: int = 4) -> RefineProblem:
     # the upper set, moved by the last pass only — they do not move a sole point)
     limbs = Limbs.of(spec, sorted({int(j) for so in soles.values()
                                    for j in (*so.joints, *so.top_joints)}))
-    if len(soles["left"].local) != len(soles["right"].local):
-        raise SoleError(f"the feet have {len(soles['left'].local)} and "
-                        f"{len(soles['right'].local)} sole points: refinement needs both feet "
-                        "alike (a toe box on both, or on neither)")
+    check_soles(soles)
     geom = FootGeometry(limbs, soles, {s: flat_foot(skel, fd[s]) for s in SIDES})
     joints = spec.dof_joints
     in_limb = np.isin(joints, limbs.joints)
