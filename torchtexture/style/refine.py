@@ -71,7 +71,11 @@ class RefineParams:
         extra_iterations: steps after it, at the schedule's last learning rate and (with
             ``ramp`` ≤ 1) hard weight, of the characters not yet within ``tolerance`` (a
             stopped character is not computed, so these cost in proportion to the characters
-            still moving).
+            still moving). 1000 rather than 350: the funky walk's stragglers converge slowly
+            at that step size, and at 350 4–6 of 20 per plan were still short of
+            ``tolerance`` (a first footfall under a pelvis rising from a crouch was met at
+            12 mm after 500 steps in all, 6.9 after 800, 3.5 after 1150). The normal walk's
+            characters all stop within the schedule, so they never take these steps.
         min_iterations: steps before a character may stop.
         final_iterations: steps of the last pass (free leg and upper body).
         upper_step: the upper body's Adam steps in the last pass, as a fraction of the free
@@ -161,7 +165,7 @@ class RefineParams:
     """
 
     iterations: int = 150
-    extra_iterations: int = 350
+    extra_iterations: int = 1000
     min_iterations: int = 30
     final_iterations: int = 15
     upper_step: float = 0.35
