@@ -413,9 +413,10 @@ def test_a_walker_short_of_its_feet_takes_the_extra_steps_and_no_more(model):
 
 def test_refinement_reports_what_it_cannot_reach(model):
     bad = _unreachable_plan(model)
+    short = FAST.capped(500)  # out of reach: the extra steps would all run, to no avail
     with pytest.warns(UserWarning, match="missed their targets"):
-        model.sample(1, plan=bad, refine=True, refine_params=FAST)
-    syn = model.synthesize(1, plan=bad, refine=True, refine_params=FAST)
+        model.sample(1, plan=bad, refine=True, refine_params=short)
+    syn = model.synthesize(1, plan=bad, refine=True, refine_params=short)
     missed = syn.refinement.missed()[0]
     assert any(m.index == 3 for m in missed) and "missed" in syn.refinement.summary()
 

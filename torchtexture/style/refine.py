@@ -75,7 +75,8 @@ class RefineParams:
             at that step size, and at 350 4–6 of 20 per plan were still short of
             ``tolerance`` (a first footfall under a pelvis rising from a crouch was met at
             12 mm after 500 steps in all, 6.9 after 800, 3.5 after 1150). The normal walk's
-            characters all stop within the schedule, so they never take these steps.
+            characters all stop within the schedule, so they never take these steps; a
+            footfall out of reach costs its walker all of them (:meth:`capped` cuts them).
         min_iterations: steps before a character may stop.
         final_iterations: steps of the last pass (free leg and upper body).
         upper_step: the upper body's Adam steps in the last pass, as a fraction of the free
