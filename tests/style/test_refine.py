@@ -223,7 +223,7 @@ def test_feet_with_a_toe_box_on_one_side_only_are_refused_by_name():
 
     from torchtexture.motion.feet import Foot
     from torchtexture.motion.soles import SoleError
-    from torchtexture.style.synthesis import check_soles
+    from torchtexture.style.refine import check_soles
 
     skel = walker()
     j = {n: i for i, n in enumerate(skel.names)}
@@ -234,6 +234,9 @@ def test_feet_with_a_toe_box_on_one_side_only_are_refused_by_name():
     assert len(sole(skel, flat).local) == 4
     with pytest.raises(SoleError, match="left foot has 8 sole points and the right 4"):
         check_soles({"left": sole(skel, left), "right": sole(skel, flat)})
+    from torchtexture.style.refine import FootGeometry
+    with pytest.raises(SoleError, match="the right 4"):  # refinement's feet are built so
+        FootGeometry(None, {"left": sole(skel, left), "right": sole(skel, flat)}, {})
 
 
 def test_floor_violations_guard_every_corner_and_weigh_the_heel_rise_as_a_pin():

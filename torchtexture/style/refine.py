@@ -55,7 +55,7 @@ from .._heap import keep_freed_memory
 from ..analysis.gait import GaitStats
 from ..motion.features import ROOT_DERIVED, FeatureSpec
 from ..motion.limbs import Limbs, limb_points
-from ..motion.soles import FlatFoot, Sole
+from ..motion.soles import FlatFoot, Sole, SoleError
 from .adam import RowAdam
 from .plan import SIDES, FootPlan
 from .window_density import WindowDensity
@@ -268,6 +268,16 @@ class RefineResult:
         return "\n".join(lines)
 
 
+def check_soles(soles: dict[str, Sole]) -> None:
+    """Refinement follows both feet's sole points as one ``(2, P)`` block: raise
+    :class:`~torchtexture.motion.soles.SoleError` where the feet have different numbers
+    (a toe box on one foot only)."""
+    n = {s: len(soles[s].local) for s in SIDES}
+    if n["left"] != n["right"]:
+        raise SoleError(f"the left foot has {n['left']} sole points and the right {n['right']}: "
+                        "refinement needs both feet alike (a toe box on both, or on neither)")
+
+
 @dataclass(frozen=True)
 class FootGeometry:
     """The feet of one skeleton for refinement: its limbs and each foot's sole."""
@@ -275,6 +285,9 @@ class FootGeometry:
     limbs: Limbs
     soles: dict[str, Sole]
     flat: dict[str, FlatFoot]
+
+    def __post_init__(self) -> None:
+        check_soles(self.soles)
 
     def points(self) -> tuple[list[int], np.ndarray]:
         """The points refinement follows, for :func:`limb_points`: the root, the left and
@@ -650,10 +663,7 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     start_pose = None if starts is None else starts.to(dtype)
     floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
     point_joints, point_local = prob.geom.points()
-    P = prob.geom.soles["left"].local.shape[0]  # sole points (and top corners) per foot
-    if len(point_joints) != 1 + 4 * P:
-        raise ValueError("the two feet must have as many sole points each "
-                         f"({P} left, {(len(point_joints) - 1) // 2 - P} right)")
+    P = prob.geom.soles["left"].local.shape[0]  # per foot (FootGeometry: both alike)
     point_local = torch.as_tensor(point_local, dtype=dtype)
     history: list[dict] = []
 

@@ -27,7 +27,7 @@ from ..motion.features import ROOT_DERIVED, RootStart
 from ..motion.feet import find_feet
 from ..motion.limbs import Limbs
 from ..motion.motion import Motion
-from ..motion.soles import SoleError, flat_foot, sole
+from ..motion.soles import flat_foot, sole
 from .plan import SIDES, FootPlan, PlanError, left_sign, plan_labels_for
 from .refine import FootGeometry, RefineParams, RefineProblem, RefineResult, refine
 from .sampler import sample_bands
@@ -103,16 +103,6 @@ def data_motions(model) -> list[Motion]:
             for b, name in zip(model.band_takes_, model.take_names_, strict=True)]
 
 
-def check_soles(soles: dict) -> None:
-    """Refinement follows both feet's sole points as one ``(2, P)`` block: raise
-    :class:`~torchtexture.motion.soles.SoleError` where the feet have different numbers
-    (a toe box on one foot only)."""
-    n = {s: len(soles[s].local) for s in SIDES}
-    if n["left"] != n["right"]:
-        raise SoleError(f"the left foot has {n['left']} sole points and the right {n['right']}: "
-                        "refinement needs both feet alike (a toe box on both, or on neither)")
-
-
 def refine_problem(model, window: int = 4) -> RefineProblem:
     """The refinement tables of a fitted model: feet, DOF groups and soft-term densities."""
     spec = model.spec_
@@ -124,7 +114,6 @@ def refine_problem(model, window: int = 4) -> RefineProblem:
     # the upper set, moved by the last pass only — they do not move a sole point)
     limbs = Limbs.of(spec, sorted({int(j) for so in soles.values()
                                    for j in (*so.joints, *so.top_joints)}))
-    check_soles(soles)
     geom = FootGeometry(limbs, soles, {s: flat_foot(skel, fd[s]) for s in SIDES})
     joints = spec.dof_joints
     in_limb = np.isin(joints, limbs.joints)
