@@ -269,13 +269,59 @@ class RefineResult:
 
 
 def check_soles(soles: dict[str, Sole]) -> None:
-    """Refinement follows both feet's sole points as one ``(2, P)`` block: raise
-    :class:`~torchtexture.motion.soles.SoleError` where the feet have different numbers
-    (a toe box on one foot only)."""
+    """Refinement follows both feet's sole points as one ``(2, P)`` block, four bottom corners
+    per box, and reads each box's top corners off its bottom ones: raise
+    :class:`~torchtexture.motion.soles.SoleError` where the feet have different numbers (a
+    toe box on one foot only), or where a foot's points are not whole boxes (each box's top
+    corners one offset above its bottom ones)."""
     n = {s: len(soles[s].local) for s in SIDES}
     if n["left"] != n["right"]:
         raise SoleError(f"the left foot has {n['left']} sole points and the right {n['right']}: "
                         "refinement needs both feet alike (a toe box on both, or on neither)")
+    for s in SIDES:
+        if _boxes(soles[s]) is None:
+            raise SoleError(f"the {s} foot's {n[s]} sole points are not boxes of four bottom "
+                            "corners with their top corners one offset above them")
+
+
+def _boxes(so: Sole) -> np.ndarray | None:
+    """Per box of ``so`` (four bottom corners in :data:`~torchtexture.motion.soles.CORNERS`
+    order), the coefficients ``(P / 4, 3)`` of its top offset ``v`` (top corner − bottom
+    corner) on ``e_u = front_left − back_left``, ``e_l = back_left − back_right`` and
+    ``e_u × e_l``: a rotation keeps them, so in the world ``v`` is the same combination of
+    the corners' own differences. ``None`` if the points are not such boxes."""
+    local = np.asarray(so.local, np.float64)
+    top = np.asarray(so.top_local, np.float64)
+    P = len(local)
+    joints = np.asarray(so.joints)
+    if P == 0 or P % 4 or top.shape != local.shape or \
+            not np.array_equal(np.asarray(so.top_joints), joints):
+        return None
+    out = []
+    for c, v, j in zip(local.reshape(-1, 4, 3), (top - local).reshape(-1, 4, 3),
+                       joints.reshape(-1, 4), strict=True):
+        if (j != j[0]).any() or np.abs(v - v[0]).max() > 1e-9:
+            return None
+        e_u, e_l = c[2] - c[0], c[0] - c[1]
+        basis = np.stack([e_u, e_l, np.cross(e_u, e_l)], axis=1)
+        if abs(np.linalg.det(basis)) < 1e-15:
+            return None
+        out.append(np.linalg.solve(basis, v[0]))
+    return np.asarray(out)
+
+
+def _top_heights(pts: torch.Tensor, coef: torch.Tensor) -> torch.Tensor:
+    """Heights ``(..., P)`` of the boxes' top corners from the sole points ``(..., P, 3)``
+    (four bottom corners per box) and :func:`_boxes`' coefficients ``(2, P / 4, 3)`` of each
+    foot: a top corner is its bottom corner plus the box's top offset, which a rigid foot
+    turns as it turns the corners' differences — so no more kinematics is run for them
+    (16 more points had made a refinement step's kinematics about 40 % longer)."""
+    c = pts.unflatten(-2, (-1, 4))  # (..., 2, nb, 4, 3)
+    e_u = c[..., 2, :] - c[..., 0, :]
+    e_l = c[..., 0, :] - c[..., 1, :]
+    cross_y = e_u[..., 2] * e_l[..., 0] - e_u[..., 0] * e_l[..., 2]
+    v_y = coef[..., 0] * e_u[..., 1] + coef[..., 1] * e_l[..., 1] + coef[..., 2] * cross_y
+    return (c[..., 1] + v_y.unsqueeze(-1)).flatten(-2)
 
 
 @dataclass(frozen=True)
@@ -290,17 +336,22 @@ class FootGeometry:
         check_soles(self.soles)
 
     def points(self) -> tuple[list[int], np.ndarray]:
-        """The points refinement follows, for :func:`limb_points`: the root, the left and
-        the right sole points, then the left and the right boxes' top corners — positions in
-        ``limbs.joints`` ``(1 + 4P,)`` and offsets in their joints' frames ``(1 + 4P, 3)``."""
+        """The points refinement follows, for :func:`limb_points`: the root, then the left
+        and the right sole points — positions in ``limbs.joints`` ``(1 + 2P,)`` and offsets
+        in their joints' frames ``(1 + 2P, 3)``. The boxes' top corners are read off the
+        sole points (:meth:`top_coefficients`)."""
         where = {j: k for k, j in enumerate(self.limbs.joints)}
         joints, local = [0], [np.zeros((1, 3))]
-        for top in (False, True):
-            for s in SIDES:
-                so = self.soles[s]
-                joints += [where[int(j)] for j in (so.top_joints if top else so.joints)]
-                local.append(np.asarray(so.top_local if top else so.local, dtype=np.float64))
+        for s in SIDES:
+            so = self.soles[s]
+            joints += [where[int(j)] for j in so.joints]
+            local.append(np.asarray(so.local, dtype=np.float64))
         return joints, np.concatenate(local)
+
+    def top_coefficients(self) -> np.ndarray:
+        """``(2, P / 4, 3)``: per foot and box, :func:`_boxes`' coefficients, from which
+        :func:`_top_heights` gives the top corners' heights."""
+        return np.stack([_boxes(self.soles[s]) for s in SIDES])
 
 
 @dataclass(frozen=True)
@@ -663,8 +714,8 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
     start_pose = None if starts is None else starts.to(dtype)
     floors = torch.as_tensor([pl.floor for pl in plans], dtype=dtype)
     point_joints, point_local = prob.geom.points()
-    P = prob.geom.soles["left"].local.shape[0]  # per foot (FootGeometry: both alike)
     point_local = torch.as_tensor(point_local, dtype=dtype)
+    top_coef = torch.as_tensor(prob.geom.top_coefficients(), dtype=dtype)
     history: list[dict] = []
 
     def rows(t: torch.Tensor | None, sel: torch.Tensor | None) -> torch.Tensor | None:
@@ -712,10 +763,10 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         x, table, o, zl = assemble(sel, full)
         world = limb_points(prob.spec, prob.geom.limbs, table, prob.fps, point_joints,
                             point_local, root_offset=o, start_pose=rows(start_pose, sel),
-                            path_table=table.detach())  # (b, T, 1 + 4P, 3)
+                            path_table=table.detach())  # (b, T, 1 + 2P, 3)
         root_xz = world[..., 0, 0::2]
-        pts = world[..., 1:1 + 2 * P, :].unflatten(-2, (2, -1))  # (b, T, 2, P, 3)
-        top_y = world[..., 1 + 2 * P:1 + 4 * P, 1].unflatten(-1, (2, -1))  # (b, T, 2, P)
+        pts = world[..., 1:, :].unflatten(-2, (2, -1))  # (b, T, 2, P, 3)
+        top_y = _top_heights(pts, top_coef)  # (b, T, 2, P)
         err = (pts - rows(tg.target, sel)).pow(2).sum(-1)  # (b, T, 2, P)
         pin_b = rows(tg.pin, sel)
         pin = pin_b.to(dtype)

@@ -279,19 +279,24 @@ class _WindowKernelSums(torch.autograd.Function):
                 qa[..., F] = -1.0
                 qa = qa.view(G, -1, F + 1)
                 qc = qa[..., :F]
-                w = torch.bmm(qa, data_aug)  # (G, n, M)
+                w_pad = torch.bmm(qa, data_aug)  # (G, max(n, 48), M)
+                # the weights of the n real rows only (a row's reductions over M are the
+                # same whatever rows stand beside it; the padding's are never read)
+                w = w_pad[:, :n]
                 top = w.amax(dim=-1)
                 # weights below e^-80 of the largest are raised to e^-80: exp stays off the
                 # CPU's very slow denormal path; a sum changes by less than M·e^-80
                 w.sub_(top.unsqueeze(-1)).clamp_(min=-80.0).exp_()
                 total = w.sum(-1)
-                value = top + torch.log(total) - 0.5 * (qc * qc).sum(-1)  # (G, max(n, 48))
-                # summed over G for all the padded query columns, then cut to the n real
-                # ones: a sum over G of one column alone is a contiguous reduction whose
-                # rounding differs from that of the same column among many
-                out.index_add_(0, torch.div(rc, T, rounding_mode="floor"), value.sum(0)[:n])
+                qn = qc[:, :n]
+                value = top + torch.log(total) - 0.5 * (qn * qn).sum(-1)  # (G, n)
+                # summed over G as each row's own contiguous reduction: a sum over the first
+                # dimension rounds a column by where it falls among the others
+                out.index_add_(0, torch.div(rc, T, rounding_mode="floor"),
+                               value.t().contiguous().sum(-1))
                 if want:
-                    gq = (torch.bmm(w, data) / total.unsqueeze(-1) - qc)[:, :n]
+                    # the padded product again: its BLAS path does not depend on the batch
+                    gq = torch.bmm(w_pad, data)[:, :n] / total.unsqueeze(-1) - qn
                     gq = gq.reshape(K, S, n, F)
                     g_win = xs.new_zeros(n, n_win, K, C)
                     g_own = gq[..., :n_win].permute(2, 3, 0, 1)  # (n, 2W+1, K, S)
