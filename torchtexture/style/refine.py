@@ -113,10 +113,12 @@ class RefineParams:
             terms.
         ramp: fraction of ``iterations`` over which the hard weight grows.
         soft_frames: fraction of frames the soft term scores per step (a fresh random subset
-            each step; 1.0 scores all; with the ±4-frame windows, 0.06 still puts a gradient
-            on 4 frames in 10 each step). 0.06 rather than 0.12: the same figures on both
-            walks' plans, 9 % less time at 100 characters (0.12 rather than 0.15 before: 5 %
-            less).
+            each step; 1.0 scores all; with the ±4-frame windows, 0.04 still puts a gradient
+            on 3 frames in 10 each step). 0.04 rather than 0.06: the same figures on both
+            walks' plans (the refine report's Figure 4, bands, diversity, feet and contacts
+            within 0.01, the normal walk's diversity 0.000–0.003 higher), a third less of the
+            soft term, the largest single part of a step at 100 characters (0.06 rather than
+            0.12 before: 9 % less time; 0.12 rather than 0.15: 5 %).
         sole_lift: planted sole points stand this high above the floor. The style model puts
             its takes on their floor (``StyleModel(floor="auto")``), so its walks' planted feet
             stand on ``y = 0`` and pinning them here keeps the takes' legs. (Fitted on the
@@ -179,7 +181,7 @@ class RefineParams:
     ramp: float = 0.3
     smooth: float = 1.0
     path: float = 1.0
-    soft_frames: float = 0.06
+    soft_frames: float = 0.04
     sole_lift: float = 0.001
     approach_height: float = 0.018
     clearance: float = 0.015

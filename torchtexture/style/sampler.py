@@ -311,6 +311,13 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
     # the paper's axis-aligned kernels do not regress the value on its conditioning (β = 0):
     # their kernels' centres are the data values themselves, so no β·c is computed
     regress = [lt.beta.numel() > 0 and bool(lt.beta.abs().amax() > 0) for lt in tables.levels]
+    # nor, with diagonal whitening (the paper's kernels again), a matrix product: the scaling
+    # is the same numbers (a product with exact zeros adds nothing), one elementwise product
+    scale = []
+    for lt in tables.levels:
+        d = lt.whiten_t.diagonal(dim1=-2, dim2=-1)  # (N+1, G, F)
+        diag = bool(torch.equal(torch.diag_embed(d), lt.whiten_t))
+        scale.append(d.unsqueeze(2).contiguous() if diag else None)  # (N+1, G, 1, F)
     for t in tqdm(range(T), desc="sampling", unit="frame", disable=not progress, leave=False):
         n_av = min(t, N)
         cur = hist[t]  # (B, K, D)
@@ -340,7 +347,8 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
             parv = cur[:, :, par.clamp(min=0).flatten()].reshape(B, K, S, P)
             extra = [prog[:, t].view(B, 1, 1, 1).expand(B, K, S, 1)] if tables.progress else []
             c = torch.cat([pv, parv, *extra], dim=-1).reshape(B, G, -1).transpose(0, 1)
-            c_w = torch.bmm(c, lt.whiten_t[n_av])  # (G, B, F) whitened
+            c_w = (c * scale[li][n_av] if scale[li] is not None
+                   else torch.bmm(c, lt.whiten_t[n_av]))  # (G, B, F) whitened
             mean_c = (c * lt.beta[n_av].unsqueeze(1)).sum(-1) if regress[li] else None  # (G, B)
             # every phase group's values first, then the level's DOFs written once (no group
             # reads them: they condition only later levels)
