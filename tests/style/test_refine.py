@@ -426,6 +426,17 @@ def test_the_last_pass_moves_the_upper_body_in_short_steps(model, refined):
     assert 0.05 * full < moved(FAST.upper_step) < 0.7 * full
 
 
+def test_a_converged_character_keeps_the_values_it_was_checked_on(model):
+    """A character stops with the values whose feet were found within ``tolerance``, not
+    those of the step after the check; the last pass then leaves its planted legs and root
+    as they are, so every footfall of a converged character is within ``tolerance``."""
+    syn = model.synthesize(6, seconds=4, seed=1, refine=True, refine_params=FAST)
+    res = syn.refinement
+    assert res.converged.all()
+    worst = max(f.max_mm for ff in res.footfalls for f in ff)
+    assert worst < 1e3 * FAST.tolerance + 1e-3, worst
+
+
 def test_refinement_is_deterministic_and_per_character(model, refined):
     again = model.synthesize(2, seconds=3, seed=5, refine=True, refine_params=FAST)
     assert torch.equal(again.bands, refined.bands)

@@ -847,6 +847,22 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
         # only the characters still moving are computed; the others keep their values
         sel = None if bool(active.all()) else torch.nonzero(active).flatten()
         tm = terms(dens_low, frames_subset(active), sel, full=False)
+        row = record("main", i, tm, w_hard, lr)
+        bar.update(1)
+        bar.set_postfix(pin=f"{row['pin_max_mm']:.2f}mm", soft=f"{row['soft']:.1f}")
+        if i >= p.min_iterations and frac >= 1.0:
+            # a character within tolerance stops with the values these terms were computed
+            # from, before this step moves them (checked after it, a straggler whose last
+            # step was long kept a footfall 7 mm off as "converged")
+            ok = (tm["pin_max"] < p.tolerance) & (tm["below_max"] < p.tolerance)
+            done = np.zeros(B, dtype=bool)
+            done[active.numpy()] = ok.numpy()
+            converged |= done
+            active &= ~torch.as_tensor(done)
+            if not bool(active.any()):
+                break
+            if done.any():
+                opt.hold(torch.as_tensor(done))  # a stopped character keeps its values
         per_char = (p.soft * tm["soft"] + w_hard * (tm["plant"] + tm["floor"] + tm["accel"]) +
                     p.smooth * tm["smooth"] + p.path * tm["path"])
         opt.zero_grad()
@@ -861,19 +877,6 @@ def _refine(problem: RefineProblem, bands: torch.Tensor, plans: Sequence[FootPla
                 z_low[..., height_cols] = h_before.lerp_(z_low[..., height_cols],
                                                          p.height_step)
         iters[active.numpy()] += 1
-        row = record("main", i, tm, w_hard, lr)
-        bar.update(1)
-        bar.set_postfix(pin=f"{row['pin_max_mm']:.2f}mm", soft=f"{row['soft']:.1f}")
-        if i + 1 >= p.min_iterations and frac >= 1.0:
-            ok = (tm["pin_max"] < p.tolerance) & (tm["below_max"] < p.tolerance)
-            done = np.zeros(B, dtype=bool)
-            done[active.numpy()] = ok.numpy()
-            converged |= done
-            active &= ~torch.as_tensor(done)
-            if not bool(active.any()):
-                break
-            if done.any():
-                opt.hold(torch.as_tensor(done))  # a stopped character keeps its values
 
     # ----------------------------------------------------------------- last pass
     legs = prob.leg_of
