@@ -103,8 +103,9 @@ def test_window_density_of_a_character_does_not_depend_on_its_batch(model):
         lp_one, g_one = grad(bands[b:b + 1], slice(b, b + 1))
         assert torch.equal(lp_one[0], lp_all[b]) and torch.equal(g_one[0], g_all[b])
     # a batch whose phases fill several chunks of more than _MIN_ROWS rows each, against a
-    # character alone in padded ones
-    big, big_ph = model.sample_tables(12, seconds=2, seed=4)
+    # character alone in padded ones (40 characters put some rows past column 32 of a chunk,
+    # where a sum over the first dimension had rounded them otherwise)
+    big, big_ph = model.sample_tables(40, seconds=2, seed=7)
     big_prog = torch.as_tensor(np.stack([phase_progress(r) for r in big_ph.numpy()])).float()
     big_slot = _slots(big_ph, prob.phase_labels)
 
@@ -115,9 +116,9 @@ def test_window_density_of_a_character_does_not_depend_on_its_batch(model):
         return lp.detach(), x.grad
 
     counts = torch.bincount(big_slot[:, dens.window:-dens.window].flatten())
-    assert int(counts.min()) > _MIN_ROWS  # no phase's rows padded, some in two chunks
+    assert int(counts.min()) > 2 * _MIN_ROWS  # every phase fills chunks of real rows
     lp_big, g_big = grad_big(slice(None))
-    for b in range(12):
+    for b in range(len(big)):
         lp_one, g_one = grad_big(slice(b, b + 1))
         assert torch.equal(lp_one[0], lp_big[b]) and torch.equal(g_one[0], g_big[b])
     cols = torch.cat([prob.lower, torch.arange(1, 4)])
@@ -192,7 +193,7 @@ def test_top_corner_heights_are_read_off_the_sole_points(model):
     foot turned over included; points that are not whole boxes are refused by name."""
     from dataclasses import replace as dc_replace
 
-    from torchtexture.style.refine import FootGeometry, _top_heights
+    from torchtexture.style.refine import FootGeometry, _boxes, _top_heights
 
     spec, geom = model.spec_, model.refine_problem(FAST.window).geom
     joints, local = geom.points()
@@ -214,8 +215,22 @@ def test_top_corner_heights_are_read_off_the_sole_points(model):
         w = torch.linspace(-1, 1, got.numel(), dtype=torch.float64).view(got.shape)
         (got * w).sum().backward()
         (want * w).sum().backward()
-        np.testing.assert_allclose(x1.grad.numpy(), x2.grad.numpy(), atol=1e-9)
-    assert float((turned - table).abs().max()) > 90  # some box is turned past 90°
+        np.testing.assert_allclose(x1.grad.numpy(), x2.grad.numpy(), atol=1e-12)
+    assert bool((want < pts[..., 1]).any())  # some boxes turned over: tops under their soles
+    # any box whose top corners are one offset above its bottom ones, turned anywhere: the
+    # offset's parts along the corners' differences count too (a real foot's are ~0)
+    gen = np.random.default_rng(0)
+    bottom = gen.normal(size=(2, 4, 3)) * 0.05  # two skewed boxes of one foot
+    top = bottom + gen.normal(size=(2, 1, 3)) * 0.03
+    so = dc_replace(geom.soles["left"], joints=np.zeros(8, int), top_joints=np.zeros(8, int),
+                    local=bottom.reshape(8, 3), top_local=top.reshape(8, 3))
+    coef = torch.as_tensor(np.stack([_boxes(so)] * 2))
+    assert float(np.abs(_boxes(so)[:, :2]).min()) > 1e-3
+    rot = torch.linalg.qr(torch.as_tensor(gen.normal(size=(50, 3, 3))))[0]
+    rot = rot * torch.linalg.det(rot).sign().view(-1, 1, 1)  # rotations, no mirror
+    world = lambda q: (rot @ torch.as_tensor(q).reshape(8, 3).T).transpose(1, 2)  # noqa: E731
+    got = _top_heights(torch.stack([world(bottom)] * 2, 1), coef)  # (50, 2, 8)
+    np.testing.assert_allclose(got[:, 0].numpy(), world(top)[..., 1].numpy(), atol=1e-12)
     left = geom.soles["left"]
     bent = left.top_local.copy()
     bent[0, 1] += 0.01  # one top corner off its box

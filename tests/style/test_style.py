@@ -184,6 +184,17 @@ def test_a_character_does_not_depend_on_its_batch(model):
     assert not np.array_equal(takes[1].channels, one)
 
 
+def test_diagonal_whitening_is_the_matrix_product_s_numbers(model, monkeypatch):
+    """The paper's kernels whiten by a diagonal: the sampler multiplies by it instead of
+    running the matrix product, and draws the same numbers to the bit."""
+    from torchtexture.style import sampler
+
+    assert all(sampler._diagonal_scale(lt.whiten_t) is not None for lt in model.tables_.levels)
+    fast = model.sample_tables(3, seconds=2, seed=4)[0]
+    monkeypatch.setattr(sampler, "_diagonal_scale", lambda w: None)  # the product
+    assert torch.equal(model.sample_tables(3, seconds=2, seed=4)[0], fast)
+
+
 def test_takes_are_put_on_their_floor_and_the_walks_stand_on_it(model, walk_35_01):
     """``floor="auto"`` lowers each take onto the floor its feet stand on (35_01: a few mm) and
     records by how much; the walks sampled are the ones of the take as recorded, standing that

@@ -114,11 +114,11 @@ class RefineParams:
         ramp: fraction of ``iterations`` over which the hard weight grows.
         soft_frames: fraction of frames the soft term scores per step (a fresh random subset
             each step; 1.0 scores all; with the ±4-frame windows, 0.04 still puts a gradient
-            on 3 frames in 10 each step). 0.04 rather than 0.06: the same figures on both
-            walks' plans (the refine report's Figure 4, bands, diversity, feet and contacts
-            within 0.01, the normal walk's diversity 0.000–0.003 higher), a third less of the
-            soft term, the largest single part of a step at 100 characters (0.06 rather than
-            0.12 before: 9 % less time; 0.12 rather than 0.15: 5 %).
+            on 3 frames in 10 each step). 0.04 rather than 0.06: the normal walk's refine
+            report within 0.01 (its diversity 0.000–0.003 higher), the funky walk's feet,
+            contacts and top band as good, and a third less of the soft term, the largest
+            single part of a step at 100 characters (0.06 rather than 0.12 before: 9 % less
+            time; 0.12 rather than 0.15: 5 %).
         sole_lift: planted sole points stand this high above the floor. The style model puts
             its takes on their floor (``StyleModel(floor="auto")``), so its walks' planted feet
             stand on ``y = 0`` and pinning them here keeps the takes' legs. (Fitted on the
@@ -300,9 +300,10 @@ def _boxes(so: Sole) -> np.ndarray | None:
             not np.array_equal(np.asarray(so.top_joints), joints):
         return None
     out = []
+    tol = 1e-6 * max(float(np.abs(local).max()), 1e-3)  # a sole kept in float32 passes
     for c, v, j in zip(local.reshape(-1, 4, 3), (top - local).reshape(-1, 4, 3),
                        joints.reshape(-1, 4), strict=True):
-        if (j != j[0]).any() or np.abs(v - v[0]).max() > 1e-9:
+        if (j != j[0]).any() or np.abs(v - v[0]).max() > tol:
             return None
         e_u, e_l = c[2] - c[0], c[0] - c[1]
         basis = np.stack([e_u, e_l, np.cross(e_u, e_l)], axis=1)

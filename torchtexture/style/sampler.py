@@ -313,11 +313,7 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
     regress = [lt.beta.numel() > 0 and bool(lt.beta.abs().amax() > 0) for lt in tables.levels]
     # nor, with diagonal whitening (the paper's kernels again), a matrix product: the scaling
     # is the same numbers (a product with exact zeros adds nothing), one elementwise product
-    scale = []
-    for lt in tables.levels:
-        d = lt.whiten_t.diagonal(dim1=-2, dim2=-1)  # (N+1, G, F)
-        diag = bool(torch.equal(torch.diag_embed(d), lt.whiten_t))
-        scale.append(d.unsqueeze(2).contiguous() if diag else None)  # (N+1, G, 1, F)
+    scale = [_diagonal_scale(lt.whiten_t) for lt in tables.levels]
     for t in tqdm(range(T), desc="sampling", unit="frame", disable=not progress, leave=False):
         n_av = min(t, N)
         cur = hist[t]  # (B, K, D)
@@ -377,6 +373,14 @@ def sample_bands(tables: SamplerTables, phases: torch.Tensor,
                     new.index_copy_(0, bsel, val)
             cur.index_copy_(-1, dofs, new)
     return hist.permute(1, 2, 0, 3).contiguous()
+
+
+def _diagonal_scale(whiten_t: torch.Tensor) -> torch.Tensor | None:
+    """``(N+1, G, 1, F)`` the diagonal of ``whiten_t`` ``(N+1, G, F, F)`` where it is diagonal
+    (the paper's axis-aligned kernels), for an elementwise product with the same numbers as
+    the matrix product; ``None`` otherwise."""
+    d = whiten_t.diagonal(dim1=-2, dim2=-1)
+    return d.unsqueeze(2).contiguous() if torch.equal(torch.diag_embed(d), whiten_t) else None
 
 
 def _own_draws(tables: SamplerTables, T: int, generators: Sequence[torch.Generator]
