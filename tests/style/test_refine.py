@@ -542,7 +542,9 @@ def test_the_heel_rises_in_the_toe_part_as_in_the_style(model):
     assert toe.sum() == 24  # so one frame read otherwise is 4 % of them
     for m in syn.motions:
         lab = detect_contacts(m).labels
-        assert (lab[toe] == plan.labels()[toe]).mean() > 0.85  # at most 3 frames otherwise
+        # at most 3 frames otherwise: a walker reads 21–24 of 24 (seeds 3–6 at 42ba8ed:
+        # 0.875–1.0), one frame either way with any change of rounding
+        assert (lab[toe] == plan.labels()[toe]).mean() > 0.85
 
 
 def test_a_timeline_walk_reads_back_in_its_plans_phases(refined):
