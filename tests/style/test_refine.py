@@ -198,7 +198,7 @@ def test_top_corner_heights_are_read_off_the_sole_points(model):
     spec, geom = model.spec_, model.refine_problem(FAST.window).geom
     joints, local = geom.points()
     where = {j: k for k, j in enumerate(geom.limbs.joints)}
-    tj = [where[int(j)] for s in ("left", "right") for j in geom.soles[s].top_joints]
+    tj = [where[int(j)] for s in ("left", "right") for j in geom.soles[s].joints]
     tl = torch.as_tensor(np.concatenate([geom.soles[s].top_local for s in ("left", "right")]))
     coef = torch.as_tensor(geom.top_coefficients())
     table = model.sample_tables(2, seconds=1, seed=0)[0].sum(1).double()  # (2, T, D)
@@ -222,7 +222,7 @@ def test_top_corner_heights_are_read_off_the_sole_points(model):
     gen = np.random.default_rng(0)
     bottom = gen.normal(size=(2, 4, 3)) * 0.05  # two skewed boxes of one foot
     top = bottom + gen.normal(size=(2, 1, 3)) * 0.03
-    so = dc_replace(geom.soles["left"], joints=np.zeros(8, int), top_joints=np.zeros(8, int),
+    so = dc_replace(geom.soles["left"], joints=np.zeros(8, int),
                     local=bottom.reshape(8, 3), top_local=top.reshape(8, 3))
     coef = torch.as_tensor(np.stack([_boxes(so)] * 2))
     assert float(np.abs(_boxes(so)[:, :2]).min()) > 1e-3
@@ -272,7 +272,7 @@ def test_sole_points_are_the_humanoids_foot_box_corners(walk_35_01):
     for side, foot in find_feet(skel).items():
         so = sole(skel, foot)
         pts = world(so.joints, so.local)
-        top = world(so.top_joints, so.top_local)
+        top = world(so.joints, so.top_local)
         g = hum.foot_geoms[side]
         corners = mujoco_to_bvh(box_corners(rep.geom_xpos[:, g], rep.geom_xmat[:, g],
                                             hum.model.geom_size[g]))

@@ -152,7 +152,8 @@ class Sole:
             toe (heel lifted) stands on its ``"toe"`` points (the heel box's front corners lie
             just above the ball, under the arch; without a toe box they lie on it).
         front: ``(P,)`` bool, the point lies on the front edge of its box.
-        top_joints, top_local: ``(P,)``, ``(P, 3)`` the boxes' top corners, likewise. A
+        top_local: ``(P, 3)`` the boxes' top corners, above the sole points in the same
+            order, in the same joints' frames (a box's corners hang from one joint). A
             foot turned over (its box tilted past 90°) has them lower than its sole; the
             check's MuJoCo contacts measure every corner, so refinement keeps these above
             the floor too.
@@ -162,7 +163,6 @@ class Sole:
     local: np.ndarray
     part: tuple[str, ...]
     front: np.ndarray
-    top_joints: np.ndarray
     top_local: np.ndarray
 
     def world(self, pos: np.ndarray, rot: np.ndarray) -> np.ndarray:
@@ -194,7 +194,7 @@ def sole(skel: Skeleton, foot: Foot, params: SoleParams | None = None) -> Sole:
         part += [box.part] * 4
         front += [False, False, True, True]
     return Sole(np.asarray(joints), np.concatenate(pts), tuple(part), np.asarray(front),
-                np.asarray(joints), np.concatenate(tops))
+                np.concatenate(tops))
 
 
 @dataclass(frozen=True)

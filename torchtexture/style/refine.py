@@ -296,8 +296,7 @@ def _boxes(so: Sole) -> np.ndarray | None:
     top = np.asarray(so.top_local, np.float64)
     P = len(local)
     joints = np.asarray(so.joints)
-    if P == 0 or P % 4 or top.shape != local.shape or \
-            not np.array_equal(np.asarray(so.top_joints), joints):
+    if P == 0 or P % 4 or top.shape != local.shape:
         return None
     out = []
     tol = 1e-6 * max(float(np.abs(local).max()), 1e-3)  # a sole kept in float32 passes

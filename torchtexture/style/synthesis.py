@@ -112,8 +112,7 @@ def refine_problem(model, window: int = 4) -> RefineProblem:
     # the chains down to the joints the sole points hang from (not to the toe tips: no sole
     # point hangs there; on a rig whose toe tip is a joint with channels, those DOFs fall in
     # the upper set, moved by the last pass only — they do not move a sole point)
-    limbs = Limbs.of(spec, sorted({int(j) for so in soles.values()
-                                   for j in (*so.joints, *so.top_joints)}))
+    limbs = Limbs.of(spec, sorted({int(j) for so in soles.values() for j in so.joints}))
     geom = FootGeometry(limbs, soles, {s: flat_foot(skel, fd[s]) for s in SIDES})
     joints = spec.dof_joints
     in_limb = np.isin(joints, limbs.joints)
